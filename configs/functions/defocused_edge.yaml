@@ -1,0 +1,8 @@
+# Closed-form integrand 'defocused_edge' (exact per-pixel image known): see oracles/functions.py.
+oracle: {type: function, name: defocused_edge}
+image: {width: 64, height: 64}
+samples: {spp: 4}
+sampler: {type: sobol}
+executor: {type: serial}
+output: {dir: ../../out/functions/defocused_edge}
+seed: 0

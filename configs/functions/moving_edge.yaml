@@ -1,0 +1,8 @@
+# Closed-form integrand 'moving_edge' (exact per-pixel image known): see oracles/functions.py.
+oracle: {type: function, name: moving_edge}
+image: {width: 64, height: 64}
+samples: {spp: 4}
+sampler: {type: sobol}
+executor: {type: serial}
+output: {dir: ../../out/functions/moving_edge}
+seed: 0

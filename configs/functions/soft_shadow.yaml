@@ -1,0 +1,8 @@
+# Closed-form integrand 'soft_shadow' (exact per-pixel image known): see oracles/functions.py.
+oracle: {type: function, name: soft_shadow}
+image: {width: 64, height: 64}
+samples: {spp: 4}
+sampler: {type: sobol}
+executor: {type: serial}
+output: {dir: ../../out/functions/soft_shadow}
+seed: 0

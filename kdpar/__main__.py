@@ -1,0 +1,3 @@
+from kdpar.cli import main
+
+main()

@@ -1,0 +1,204 @@
+"""The ``kdpar`` command line (click).
+
+Exit codes: 0 success; 2 for every user error (one line ``FILE: FIELD: what is wrong`` on
+stderr, no traceback unless ``--debug``); 130 on Ctrl-C; 1 only for an internal bug.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import sys
+import traceback
+from pathlib import Path
+
+import click
+import numpy as np
+import yaml
+
+from kdpar import __version__
+from kdpar.errors import UserError
+from kdpar.log import logger
+
+_state = {"debug": False}
+
+
+def _setup_logging(quiet: bool) -> None:
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(logging.Formatter("kdpar: %(levelname)s: %(message)s"))
+    for h in list(logger.handlers):
+        if isinstance(h, logging.StreamHandler) and h.stream in (sys.stderr, sys.__stderr__):
+            logger.removeHandler(h)
+    logger.addHandler(handler)
+    logger.setLevel(logging.ERROR if quiet else logging.WARNING)
+
+
+def _load(config_path: str, sets: tuple[str, ...], seed: int | None = None):
+    from kdpar.config import load_config, parse_overrides
+
+    return load_config(config_path, parse_overrides(sets), seed=seed)
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, prog_name="kdpar")
+@click.option("--debug", is_flag=True, help="Show Python tracebacks for every error.")
+def cli(debug: bool) -> None:
+    """kdpar: KD-tree based parallel adaptive rendering."""
+    _state["debug"] = debug or bool(os.environ.get("KDPAR_DEBUG"))
+
+
+SET_HELP = "Override a config value: dotted KEY=VALUE (VALUE is YAML). Repeatable."
+
+
+@cli.command()
+@click.argument("config", type=click.Path(dir_okay=False))
+@click.option("-o", "--output", "out", type=click.Path(file_okay=False),
+              help="Output folder (default: the config's output.dir).")
+@click.option("--set", "sets", multiple=True, metavar="KEY=VALUE", help=SET_HELP)
+@click.option("--seed", type=int, help="Override the config's seed.")
+@click.option("--force", is_flag=True, help="Overwrite the outputs of another render.")
+@click.option("--quiet", is_flag=True, help="No progress bar, summary or warnings.")
+@click.option("--reference", type=click.Path(dir_okay=False),
+              help="Reference image: error metrics go into stats.json.")
+def render(config: str, out: str | None, sets: tuple[str, ...], seed: int | None, force: bool,
+           quiet: bool, reference: str | None) -> None:
+    """Render CONFIG: writes image.exr, image.png and stats.json."""
+    from kdpar.config import config_hash
+    from kdpar.progress import ProgressBar
+    from kdpar.render import check_output_dir, load_reference, write_outputs
+    from kdpar.render import render as do_render
+
+    _setup_logging(quiet)
+    cfg = _load(config, sets, seed)
+    out_dir = Path(out).resolve() if out else cfg.output.dir
+    check_output_dir(out_dir, config_hash(cfg), force)
+    ref = load_reference(Path(reference), cfg) if reference else None
+    bar = ProgressBar(enabled=None if not quiet else False)
+    try:
+        result = do_render(cfg, progress=bar.update, reference=ref,
+                           reference_name=str(Path(reference).resolve()) if reference else None)
+    finally:
+        bar.close()
+    write_outputs(result, out_dir, cfg.output.exposure)
+    s = result.stats
+    bad = sum(s["sanitized"].values())
+    if bad:
+        logger.warning("the oracle returned %d NaN, %d Inf and %d negative samples; they were "
+                       "set to 0 (counted in stats.json 'sanitized'; samples.strict makes this "
+                       "an error)", s["sanitized"]["nan"], s["sanitized"]["inf"],
+                       s["sanitized"]["negative"])
+    if not quiet:
+        click.echo(f"kdpar: {s['width']}x{s['height']}, {s['spp']} spp, {s['samples']} samples "
+                   f"({s['sampler']}, {'/'.join(s['dimensions'])}) in {s['wall_s']:.2f} s "
+                   f"-> {out_dir}", err=True)
+
+
+@cli.command()
+@click.argument("config", type=click.Path(dir_okay=False))
+@click.option("--set", "sets", multiple=True, metavar="KEY=VALUE", help=SET_HELP)
+@click.option("--json", "as_json", is_flag=True, help="Print JSON.")
+def info(config: str, sets: tuple[str, ...], as_json: bool) -> None:
+    """Show the dimensions, N_T, the resolved config and a memory estimate."""
+    from kdpar.config import config_hash
+    from kdpar.estimate import estimate_memory_bytes
+    from kdpar.worker import build_oracle
+
+    cfg = _load(config, sets)
+    oracle = build_oracle(cfg)
+    try:
+        dims = list(oracle.dimensions)
+    finally:
+        oracle.close()
+    data = {
+        "config": str(cfg.source),
+        "dimensions": dims,
+        "D": len(dims),
+        "N_T": cfg.total_samples,
+        "config_hash": config_hash(cfg),
+        "memory_estimate_mb": estimate_memory_bytes(cfg, len(dims)) / 2**20,
+        "resolved": cfg.model_dump(mode="json"),
+    }
+    if as_json:
+        click.echo(json.dumps(data, indent=2))
+        return
+    click.echo(f"config:      {data['config']}")
+    click.echo(f"dimensions:  {', '.join(dims)} (D = {len(dims)})")
+    click.echo(f"N_T:         {data['N_T']} samples")
+    click.echo(f"memory:      ~{data['memory_estimate_mb']:.1f} MiB (estimate)")
+    click.echo(f"config hash: {data['config_hash']}")
+    click.echo("resolved config:")
+    click.echo(yaml.safe_dump(data["resolved"], sort_keys=False).rstrip())
+
+
+@cli.command()
+@click.argument("config", type=click.Path(dir_okay=False))
+@click.option("--spp", type=click.IntRange(min=1), required=True, help="Reference spp.")
+@click.option("-o", "--output", "out", type=click.Path(dir_okay=False), required=True,
+              help="The reference EXR to write.")
+@click.option("--sampler", type=click.Choice(["random", "sobol"]), default="sobol",
+              show_default=True)
+@click.option("--set", "sets", multiple=True, metavar="KEY=VALUE", help=SET_HELP)
+@click.option("--quiet", is_flag=True)
+def reference(config: str, spp: int, out: str, sampler: str, sets: tuple[str, ...],
+              quiet: bool) -> None:
+    """Render a high-spp reference of CONFIG (exact for closed-form oracles)."""
+    from kdpar.reference import make_reference
+
+    _setup_logging(quiet)
+    cfg = _load(config, sets)
+    how = make_reference(cfg, spp, sampler, Path(out))
+    if not quiet:
+        click.echo(f"kdpar: reference ({how}) -> {out}", err=True)
+
+
+@cli.command()
+@click.argument("image", type=click.Path(dir_okay=False))
+@click.argument("ref", metavar="REFERENCE", type=click.Path(dir_okay=False))
+@click.option("--json", "as_json", is_flag=True, help="Print exactly the JSON object.")
+def compare(image: str, ref: str, as_json: bool) -> None:
+    """Compare IMAGE with REFERENCE: MSE, relMSE, PSNR, FLIP."""
+    from kdpar.io.images import read_image
+    from kdpar.metrics import all_metrics
+
+    a, b = read_image(image), read_image(ref)
+    if a.shape != b.shape:
+        raise UserError(f"size {a.shape[1]}x{a.shape[0]} differs from the reference's "
+                        f"{b.shape[1]}x{b.shape[0]}", image)
+    m = all_metrics(a, b)
+    if as_json:
+        click.echo(json.dumps({k: (v if np.isfinite(v) else None) for k, v in m.items()}))
+    else:
+        for k, v in m.items():
+            click.echo(f"{k:7s} {v:.6g}")
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Entry point: runs the click group and maps errors to exit codes."""
+    try:
+        cli.main(args=argv, prog_name="kdpar", standalone_mode=False)
+    except click.exceptions.Abort:
+        click.echo("kdpar: interrupted", err=True)
+        sys.exit(130)
+    except KeyboardInterrupt:
+        click.echo("kdpar: interrupted", err=True)
+        sys.exit(130)
+    except click.ClickException as exc:
+        exc.show()
+        sys.exit(exc.exit_code)
+    except UserError as exc:
+        if _state["debug"]:
+            traceback.print_exc()
+        click.echo(str(exc), err=True)
+        sys.exit(2)
+    except click.exceptions.Exit as exc:
+        sys.exit(exc.exit_code)
+    except Exception:
+        if _state["debug"]:
+            traceback.print_exc()
+        else:
+            exc = sys.exc_info()[1]
+            click.echo(f"kdpar: internal error: {type(exc).__name__}: {exc} "
+                       "(rerun with --debug for the traceback)", err=True)
+        sys.exit(1)
+    sys.exit(0)

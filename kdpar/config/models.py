@@ -1,0 +1,111 @@
+"""The render config, as frozen pydantic v2 models that forbid unknown keys.
+
+Top-level keys, exactly: ``scene``, ``oracle``, ``image``, ``samples``, ``sampler``,
+``executor``, ``output``, ``seed``, ``regression``. The ``oracle``, ``sampler`` and
+``executor`` blocks are ``type``-keyed: each type's own parameter model (a subclass of
+:class:`PluginParams`, found through :mod:`kdpar.registry`) validates its block.
+
+==========================  =========  ==========================================================
+key                         default    meaning
+==========================  =========  ==========================================================
+``scene``                   none       scene file, relative to the config's folder
+``image.width/height``      required   image size in pixels (>= 1)
+``samples.spp``             required   samples per pixel; N_T = spp * width * height, exactly
+``samples.strict``          false      NaN / Inf / negative oracle samples are an error, not
+                                       sanitised to 0
+``output.dir``              required   output folder, relative to the config's folder
+``output.exposure``         0.0        stops applied to the sRGB PNG only (EXR stays linear)
+``seed``                    0          the render's seed; a render is a pure function of it
+``regression``              none       the reduced render ``kdpar check`` compares (see README)
+==========================  =========  ==========================================================
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, SerializeAsAny, model_validator
+
+
+class Strict(BaseModel):
+    """Base of every config model: frozen, unknown keys forbidden."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class PluginParams(Strict):
+    """Base of the parameter model of an oracle, sampler or executor."""
+
+    type: str
+
+
+class ImageConfig(Strict):
+    width: int = Field(ge=1, le=65536, description="image width in pixels")
+    height: int = Field(ge=1, le=65536, description="image height in pixels")
+
+
+class SamplesConfig(Strict):
+    spp: int = Field(ge=1, le=1 << 20, description="samples per pixel")
+    strict: bool = Field(
+        default=False, description="an oracle's NaN/Inf/negative sample is an error"
+    )
+
+
+class OutputConfig(Strict):
+    dir: Path
+    exposure: float = Field(default=0.0, ge=-30, le=30)
+
+
+class RegressionConfig(Strict):
+    """What ``kdpar check`` renders and how it judges the result (ignored by ``render``)."""
+
+    reference: Path
+    overrides: dict[str, Any] = Field(default_factory=dict)
+    metric: Literal["relmse", "mse", "psnr", "flip"] = "relmse"
+    max: float | None = None
+    min: float | None = None
+    exact: bool = False
+
+    @model_validator(mode="after")
+    def _bound(self) -> RegressionConfig:
+        if self.exact:
+            return self
+        if self.metric == "psnr":
+            if self.min is None or self.max is not None:
+                raise ValueError("metric psnr takes a 'min' bound (and no 'max')")
+        elif self.max is None or self.min is not None:
+            raise ValueError(f"metric {self.metric} takes a 'max' bound (and no 'min')")
+        return self
+
+
+class Config(Strict):
+    """A validated render config. Paths are absolute (resolved against the config's folder)."""
+
+    scene: Path | None = None
+    oracle: SerializeAsAny[PluginParams]
+    image: ImageConfig
+    samples: SamplesConfig
+    sampler: SerializeAsAny[PluginParams]
+    executor: SerializeAsAny[PluginParams]
+    output: OutputConfig
+    seed: int = Field(default=0, ge=0, lt=1 << 63)
+    regression: RegressionConfig | None = None
+
+    _source: Path | None = PrivateAttr(default=None)
+
+    @property
+    def source(self) -> Path | None:
+        """The YAML file this config was loaded from, if any."""
+        return self._source
+
+    @property
+    def total_samples(self) -> int:
+        """N_T = spp * width * height."""
+        return self.samples.spp * self.image.width * self.image.height
+
+    def replace(self, **changes: Any) -> Config:
+        """A copy with top-level fields replaced (validation is the caller's job)."""
+        new = self.model_copy(update=changes)
+        new._source = self._source
+        return new

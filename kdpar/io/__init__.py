@@ -1,0 +1,1 @@
+"""Image and file output: linear EXR (OpenEXR), sRGB PNG and reading (OpenImageIO)."""

@@ -1,0 +1,39 @@
+"""``kdpar reference``: a high-spp reference image, from a stream no render uses."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from kdpar.config import Config, config_hash
+from kdpar.io.exr import write_exr
+from kdpar.oracle import ExactOracle
+from kdpar.render import render
+from kdpar.worker import build_oracle
+
+
+def reference_config(config: Config, spp: int, sampler: str) -> Config:
+    """``config`` with ``spp`` samples of ``sampler`` drawn from the reference stream."""
+    from kdpar import registry
+
+    params = registry.get("sampler", sampler).params(type=sampler, stream="reference")
+    return config.replace(sampler=params,
+                          samples=config.samples.model_copy(update={"spp": spp}))
+
+
+def make_reference(config: Config, spp: int, sampler: str, out: Path) -> str:
+    """Write the reference EXR of ``config`` to ``out``; returns how it was made."""
+    oracle = build_oracle(config)
+    try:
+        exact = oracle.exact_image(config.image.width, config.image.height) \
+            if isinstance(oracle, ExactOracle) else None
+    finally:
+        oracle.close()
+    meta = {"kdpar:config_hash": config_hash(config), "kdpar:seed": str(config.seed)}
+    if exact is not None:
+        write_exr(out, exact, metadata={**meta, "kdpar:reference": "exact"})
+        return "exact"
+    ref_cfg = reference_config(config, spp, sampler)
+    result = render(ref_cfg)
+    write_exr(out, result.image, result.aovs,
+              {**meta, "kdpar:reference": f"{sampler} {spp} spp (reference stream)"})
+    return f"{sampler}, {spp} spp"

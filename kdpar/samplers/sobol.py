@@ -1,0 +1,127 @@
+"""``sampler: {type: sobol}``: Owen-scrambled Sobol points, spp per pixel.
+
+==============  =======  ====================================================
+parameter       default  meaning
+==============  =======  ====================================================
+``batch_size``  65536    points per oracle call
+``stream``      render   ``reference`` draws from the stream of ``kdpar reference``,
+                         independent of every render's
+==============  =======  ====================================================
+
+Every pixel takes the first spp points of the D-dimensional Sobol sequence (Joe-Kuo
+direction numbers, from ``scipy.stats.qmc``), the first two coordinates placing the sample
+inside the pixel and the others covering the non-image dimensions. Each pixel and each
+dimension is Owen-scrambled independently with the hash-based nested uniform scramble of
+Burley (2020), "Practical Hash-based Owen Scrambling", keyed by (seed, pixel, dimension),
+so pixels are decorrelated and the stratification of every power-of-two prefix is kept.
+A reference render uses another purpose key and so another scrambling.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from functools import lru_cache
+from typing import Literal
+
+import numpy as np
+
+from kdpar import seeding
+from kdpar.config import Config
+from kdpar.oracle import Oracle
+from kdpar.registry import Plugin
+from kdpar.samplers import bands
+from kdpar.samplers.base import Plan, Task, TaskResult
+
+
+class SobolParams(bands.BandParams):
+    type: Literal["sobol"] = "sobol"
+
+
+@lru_cache(maxsize=16)
+def sobol_uint32(n: int, d: int) -> np.ndarray:
+    """The first ``n`` unscrambled ``d``-dimensional Sobol points as 32-bit integers."""
+    from scipy.stats import qmc
+
+    m = max(0, math.ceil(math.log2(max(n, 1))))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        pts = qmc.Sobol(d, scramble=False, bits=32).random_base2(m)[:n]
+    out = (pts * 4294967296.0).astype(np.uint64).astype(np.uint32)
+    out.setflags(write=False)
+    return out
+
+
+def reverse_bits(x: np.ndarray) -> np.ndarray:
+    """Reverse the 32 bits of each element of a uint32 array."""
+    x = x.astype(np.uint32, copy=True)
+    x = ((x >> 1) & 0x55555555) | ((x & 0x55555555) << 1)
+    x = ((x >> 2) & 0x33333333) | ((x & 0x33333333) << 2)
+    x = ((x >> 4) & 0x0F0F0F0F) | ((x & 0x0F0F0F0F) << 4)
+    x = ((x >> 8) & 0x00FF00FF) | ((x & 0x00FF00FF) << 8)
+    return ((x >> 16) | (x << 16)).astype(np.uint32)
+
+
+def hash32(x: np.ndarray) -> np.ndarray:
+    """A 32-bit integer finaliser (lowbias32), elementwise."""
+    x = x.astype(np.uint32, copy=True)
+    x ^= x >> 16
+    x *= np.uint32(0x7FEB352D)
+    x ^= x >> 15
+    x *= np.uint32(0x846CA68B)
+    x ^= x >> 16
+    return x
+
+
+def owen_scramble(x: np.ndarray, seed: np.ndarray) -> np.ndarray:
+    """Burley's hash-based nested uniform (Owen) scramble of 32-bit fixed-point values."""
+    v = reverse_bits(x)
+    v += seed
+    v ^= v * np.uint32(0x6C50B47C)
+    v ^= v * np.uint32(0xB82F1E52)
+    v ^= v * np.uint32(0xC7AFE638)
+    v ^= v * np.uint32(0x8D22F6E6)
+    return reverse_bits(v)
+
+
+def sobol_points(seed: int, purpose: int, width: int, height: int, r0: int, r1: int,
+                 spp: int, d: int) -> np.ndarray:
+    """Scrambled Sobol points of rows ``r0..r1``: spp per pixel, pixel-major."""
+    base = sobol_uint32(spp, d)
+    cols, rows = bands.pixel_grid(width, r0, r1, spp)
+    n = len(cols)
+    pixel = (rows.astype(np.uint64) * np.uint64(width) + cols.astype(np.uint64))
+    pixel32 = (pixel ^ (pixel >> np.uint64(32))).astype(np.uint32)
+    idx = np.tile(np.arange(spp), n // spp)
+    pts = np.empty((n, d))
+    with np.errstate(over="ignore"):
+        for k in range(d):
+            key = np.uint32(seeding.key32(seed, purpose, k))
+            s = hash32(pixel32 ^ key)
+            u = owen_scramble(base[idx, k], s).astype(np.float64) * (1.0 / 4294967296.0)
+            if k == 0:
+                pts[:, 0] = (cols + u) / width
+            elif k == 1:
+                pts[:, 1] = (rows + u) / height
+            else:
+                pts[:, k] = u
+    return pts
+
+
+class SobolSampler:
+    def plan(self, config: Config, oracle: Oracle) -> Plan:
+        return bands.plan_bands(config)
+
+    def run_task(self, config: Config, task: Task, oracle: Oracle) -> TaskResult:
+        w, h, spp = config.image.width, config.image.height, config.samples.spp
+        d = len(oracle.dimensions)
+        y0, y1 = task.data["y0"], task.data["y1"]
+        batches = (sobol_points(config.seed, config.sampler.purpose, w, h, a, b, spp, d)
+                   for a, b in bands.row_batches(y0, y1, w * spp, config.sampler.batch_size))
+        return bands.run_band(config, task, oracle, batches)
+
+    def combine_stats(self, results: list[TaskResult], plan: Plan) -> dict:
+        return {}
+
+
+PLUGIN = Plugin("sobol", SobolParams, lambda config: SobolSampler())

@@ -1,0 +1,57 @@
+"""What a worker runs: build the oracle and sampler from the config, then run one task.
+
+The oracle is built once per process and config hash (``_cache``) and reused for every
+task of that render, so workers never receive live objects, only the config and a task.
+"""
+
+from __future__ import annotations
+
+import atexit
+
+from kdpar import registry
+from kdpar.config import Config
+from kdpar.oracle import Oracle
+from kdpar.samplers.base import Task, TaskResult
+
+_cache: dict[str, tuple[Oracle, object]] = {}
+
+
+def build_oracle(config: Config) -> Oracle:
+    """A live oracle for ``config`` (the caller closes it)."""
+    return registry.get("oracle", config.oracle.type).factory(config)
+
+
+def build_sampler(config: Config):
+    """A sampler for ``config``."""
+    return registry.get("sampler", config.sampler.type).factory(config)
+
+
+def _key(config: Config) -> str:
+    return config.model_dump_json()
+
+
+def worker_objects(config: Config) -> tuple[Oracle, object]:
+    """The oracle and sampler of this process for ``config``, built on first use."""
+    key = _key(config)
+    if key not in _cache:
+        for old in _cache.values():
+            old[0].close()
+        _cache.clear()
+        _cache[key] = (build_oracle(config), build_sampler(config))
+    return _cache[key]
+
+
+def run_task(config: Config, task: Task) -> TaskResult:
+    """Run one task of the render described by ``config``."""
+    oracle, sampler = worker_objects(config)
+    return sampler.run_task(config, task, oracle)
+
+
+def close_all() -> None:
+    """Close the oracles this process built."""
+    for oracle, _ in _cache.values():
+        oracle.close()
+    _cache.clear()
+
+
+atexit.register(close_all)

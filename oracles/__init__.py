@@ -1,0 +1,1 @@
+"""kdpar's oracles: one module per oracle type (``function``, ``analytic``, ...)."""

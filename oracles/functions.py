@@ -1,0 +1,260 @@
+"""``oracle: {type: function}``: closed-form integrands with exact per-pixel images.
+
+They test samplers against truth rather than against a noisy reference. Coordinates are
+the unit cube of :mod:`kdpar.dims` (x right, y down). Every pixel value of the exact image
+is the mean of the integrand over the pixel's column (its (x, y) box times the unit cube of
+the other dimensions), in closed form.
+
+=================  ========================  ==============================================
+``name``           dimensions                integrand
+=================  ========================  ==============================================
+``disc``           x, y                      ``inside`` in a disc of ``radius`` at ``center``
+``gaussian``       x, y                      ``outside + inside * exp(-|p-c|^2 / 2 sigma^2)``
+``edge``           x, y                      ``inside`` where ``x < e``, the tilted edge
+``moving_edge``    x, y, t                   an edge moving with t (motion blur)
+``defocused_edge`` x, y, lens_u, lens_v      an edge shifted by the lens (depth of field)
+``soft_shadow``    x, y, light_u, light_v    an edge shifted by the light (penumbra)
+``spike``          x, y                      ``outside + inside`` on a line ``line_width_px``
+                                             wide (a thin bright feature)
+=================  ========================  ==============================================
+
+The edges are ``e = offset + sum_d slope[d] * (z_d - 1/2)`` over the dimensions named in
+``slope``; their defaults per name are in :data:`DEFAULT_SLOPES`.
+
+Parameters (all optional but ``name``): ``inside`` [1, 1, 1], ``outside`` [0.05, 0.05,
+0.05], ``center`` [0.5, 0.5], ``radius`` 0.3, ``sigma`` 0.12, ``offset`` 0.5, ``slope``
+(per name), ``line_width_px`` 0.25.
+
+Exactness: an edge's pixel coverage is ``1/|box| * integral of clip(u, 0, h)`` over the box
+of the other variables, with ``u`` linear in them; its n-fold primitive is
+``R_{n+1}(u) - R_{n+1}(u - h)`` with ``R_k(u) = max(u, 0)^k / k!``, summed with signs over
+the box's corners. The disc's pixel area uses the primitive of the circle's half-chord.
+The Gaussian is a product of normal CDF differences.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+from pydantic import Field, model_validator
+from scipy.special import ndtr
+
+from kdpar.config import Config, PluginParams
+from kdpar.oracle import OracleResult
+from kdpar.registry import Plugin
+
+RGB = tuple[float, float, float]
+
+DIMENSIONS: dict[str, tuple[str, ...]] = {
+    "disc": ("x", "y"),
+    "gaussian": ("x", "y"),
+    "edge": ("x", "y"),
+    "spike": ("x", "y"),
+    "moving_edge": ("x", "y", "t"),
+    "defocused_edge": ("x", "y", "lens_u", "lens_v"),
+    "soft_shadow": ("x", "y", "light_u", "light_v"),
+}
+
+DEFAULT_SLOPES: dict[str, dict[str, float]] = {
+    "edge": {"y": 0.3},
+    "spike": {"y": 0.1},
+    "moving_edge": {"y": 0.2, "t": 0.25},
+    "defocused_edge": {"y": 0.2, "lens_u": 0.15, "lens_v": 0.1},
+    "soft_shadow": {"y": -0.25, "light_u": 0.12, "light_v": 0.08},
+}
+
+
+class FunctionParams(PluginParams):
+    type: Literal["function"] = "function"
+    name: Literal["disc", "gaussian", "edge", "moving_edge", "defocused_edge", "soft_shadow",
+                  "spike"]
+    inside: RGB = (1.0, 1.0, 1.0)
+    outside: RGB = (0.05, 0.05, 0.05)
+    center: tuple[float, float] = (0.5, 0.5)
+    radius: float = Field(default=0.3, gt=0)
+    sigma: float = Field(default=0.12, gt=0)
+    offset: float = 0.5
+    slope: dict[str, float] | None = None
+    line_width_px: float = Field(default=0.25, gt=0)
+
+    @model_validator(mode="after")
+    def _check(self) -> FunctionParams:
+        if any(c < 0 or not math.isfinite(c) for c in (*self.inside, *self.outside)):
+            raise ValueError("inside and outside must be finite and non-negative")
+        if self.slope is not None:
+            if self.name not in DEFAULT_SLOPES:
+                raise ValueError(f"'{self.name}' takes no slope")
+            allowed = set(DIMENSIONS[self.name]) - {"x"}
+            bad = sorted(set(self.slope) - allowed)
+            if bad:
+                raise ValueError(f"slope names {bad}; '{self.name}' has {sorted(allowed)}")
+        return self
+
+    def slopes(self) -> dict[str, float]:
+        return dict(self.slope) if self.slope is not None else dict(DEFAULT_SLOPES.get(
+            self.name, {}))
+
+
+def _ramp(u: np.ndarray, k: int) -> np.ndarray:
+    """R_k(u) = max(u, 0)^k / k!."""
+    return np.maximum(u, 0.0) ** k / math.factorial(k)
+
+
+def clip_box_integral(c: np.ndarray, coeffs: list[float], lo: list[np.ndarray],
+                      hi: list[np.ndarray], h: np.ndarray) -> np.ndarray:
+    """Integral of ``clip(c + sum_i a_i w_i, 0, h)`` over the box ``lo_i <= w_i <= hi_i``.
+
+    Exact: the n-fold primitive of ``clip(u, 0, h)`` is ``R_{n+1}(u) - R_{n+1}(u - h)``.
+    Variables with ``a_i = 0`` contribute their range as a factor.
+    """
+    active = [i for i, a in enumerate(coeffs) if a != 0.0]
+    factor = np.ones_like(c)
+    for i, _a in enumerate(coeffs):
+        if i not in active:
+            factor = factor * (hi[i] - lo[i])
+    n = len(active)
+    if n == 0:
+        return factor * np.clip(c, 0.0, h)
+    total = np.zeros_like(c)
+    for corner in itertools.product((0, 1), repeat=n):
+        u = c.copy()
+        sign = 1.0
+        for bit, i in zip(corner, active, strict=True):
+            u = u + coeffs[i] * (hi[i] if bit else lo[i])
+            sign = sign if bit else -sign
+        total += sign * (_ramp(u, n + 1) - _ramp(u - h, n + 1))
+    return factor * total / math.prod(coeffs[i] for i in active)
+
+
+def _half_chord_primitive(x: np.ndarray, r: float) -> np.ndarray:
+    """P(x) = integral of sqrt(r^2 - X^2) dX = (x s + r^2 asin(x / r)) / 2, x in [-r, r]."""
+    s = np.sqrt(np.maximum(r * r - x * x, 0.0))
+    return 0.5 * (x * s + r * r * np.arcsin(np.clip(x / r, -1.0, 1.0)))
+
+
+def disc_cdf(x: np.ndarray, y: np.ndarray, r: float) -> np.ndarray:
+    """Area of ``{X <= x, Y <= y}`` inside the disc of radius ``r`` at the origin."""
+    x, y = np.broadcast_arrays(np.asarray(x, float), np.asarray(y, float))
+    xc = np.clip(x, -r, r)
+    yc = np.clip(y, -r, r)
+    p = lambda t: _half_chord_primitive(t, r)  # noqa: E731
+    a = np.sqrt(np.maximum(r * r - yc * yc, 0.0))
+    full = p(xc) - p(-r)                                    # integral of s over [-r, xc]
+    inner = np.maximum(0.0, np.minimum(xc, a) + a)          # |[-r, xc] & [-a, a]|
+    outer = np.maximum(p(np.minimum(xc, -a)) - p(-r), 0.0) + np.maximum(p(xc) - p(a), 0.0)
+    area = full + yc * inner + np.sign(yc) * outer
+    return np.where(y <= -r, 0.0, area)
+
+
+class FunctionOracle:
+    """A closed-form integrand (see the module docstring)."""
+
+    def __init__(self, params: FunctionParams, width: int, height: int):
+        self.params = params
+        self.width = width
+        self.height = height
+        self._dims = DIMENSIONS[params.name]
+        self._slopes = params.slopes()
+        self.inside = np.asarray(params.inside, float)
+        self.outside = np.asarray(params.outside, float)
+
+    @property
+    def dimensions(self) -> tuple[str, ...]:
+        return self._dims
+
+    @property
+    def provides_aux(self) -> bool:
+        return False
+
+    def referenced_files(self) -> list[Path]:
+        return []
+
+    def close(self) -> None:
+        pass
+
+    # -- point evaluation ---------------------------------------------------------------
+    def _edge_position(self, points: np.ndarray, offset: float) -> np.ndarray:
+        e = np.full(len(points), offset)
+        for name, a in self._slopes.items():
+            e += a * (points[:, self._dims.index(name)] - 0.5)
+        return e
+
+    def scalar(self, points: np.ndarray) -> np.ndarray:
+        """The integrand's weight in [0, 1] (or the Gaussian/spike profile) at ``points``."""
+        p = self.params
+        x, y = points[:, 0], points[:, 1]
+        if p.name == "disc":
+            return ((x - p.center[0]) ** 2 + (y - p.center[1]) ** 2 < p.radius ** 2).astype(float)
+        if p.name == "gaussian":
+            r2 = (x - p.center[0]) ** 2 + (y - p.center[1]) ** 2
+            return np.exp(-r2 / (2 * p.sigma ** 2))
+        if p.name == "spike":
+            half = 0.5 * p.line_width_px / self.width
+            e = self._edge_position(points, p.offset)
+            return ((x >= e - half) & (x < e + half)).astype(float)
+        return (x < self._edge_position(points, p.offset)).astype(float)
+
+    def evaluate(self, points: np.ndarray, want_aux: bool = False) -> OracleResult:
+        points = np.asarray(points, dtype=np.float64)
+        if points.ndim != 2 or points.shape[1] != len(self._dims):
+            raise ValueError(f"expected points of shape (n, {len(self._dims)}), "
+                             f"got {points.shape}")
+        g = self.scalar(points)[:, None]
+        if self.params.name in ("gaussian", "spike"):
+            rgb = self.outside + self.inside * g
+        else:
+            rgb = self.outside + (self.inside - self.outside) * g
+        return OracleResult(rgb)
+
+    # -- exact image --------------------------------------------------------------------
+    def _edge_coverage(self, x0, x1, y0, y1, offset: float) -> np.ndarray:
+        """Fraction of each pixel column where ``x < e`` (exact)."""
+        names = ["y", *[d for d in self._dims[2:]]]
+        coeffs = [self._slopes.get(n, 0.0) for n in names]
+        c = offset - x0 - sum(a * 0.5 for a in coeffs)
+        lo = [y0] + [np.zeros_like(x0)] * (len(names) - 1)
+        hi = [y1] + [np.ones_like(x0)] * (len(names) - 1)
+        integral = clip_box_integral(c, coeffs, lo, hi, x1 - x0)
+        # the corner sum cancels to within ~1e-13; clip that rounding, not real coverage
+        return np.clip(integral / ((x1 - x0) * (y1 - y0)), 0.0, 1.0)
+
+    def exact_scalar(self, width: int, height: int) -> np.ndarray:
+        """Per-pixel mean of :meth:`scalar` over each pixel's column, ``(height, width)``."""
+        p = self.params
+        xs = np.arange(width + 1) / width
+        ys = np.arange(height + 1) / height
+        x0, y0 = np.meshgrid(xs[:-1], ys[:-1])
+        x1, y1 = np.meshgrid(xs[1:], ys[1:])
+        area = (x1 - x0) * (y1 - y0)
+        if p.name == "disc":
+            cx, cy, r = p.center[0], p.center[1], p.radius
+            a = (disc_cdf(x1 - cx, y1 - cy, r) - disc_cdf(x0 - cx, y1 - cy, r)
+                 - disc_cdf(x1 - cx, y0 - cy, r) + disc_cdf(x0 - cx, y0 - cy, r))
+            return np.clip(a / area, 0.0, 1.0)
+        if p.name == "gaussian":
+            s = p.sigma
+            gx = ndtr((x1 - p.center[0]) / s) - ndtr((x0 - p.center[0]) / s)
+            gy = ndtr((y1 - p.center[1]) / s) - ndtr((y0 - p.center[1]) / s)
+            return 2.0 * math.pi * s * s * gx * gy / area
+        if p.name == "spike":
+            half = 0.5 * p.line_width_px / self.width
+            return (self._edge_coverage(x0, x1, y0, y1, p.offset + half)
+                    - self._edge_coverage(x0, x1, y0, y1, p.offset - half))
+        return self._edge_coverage(x0, x1, y0, y1, p.offset)
+
+    def exact_image(self, width: int, height: int) -> np.ndarray:
+        g = self.exact_scalar(width, height)[..., None]
+        if self.params.name in ("gaussian", "spike"):
+            return self.outside + self.inside * g
+        return self.outside + (self.inside - self.outside) * g
+
+
+def _build(config: Config) -> FunctionOracle:
+    return FunctionOracle(config.oracle, config.image.width, config.image.height)
+
+
+PLUGIN = Plugin("function", FunctionParams, _build)
