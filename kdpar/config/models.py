@@ -66,6 +66,8 @@ class RegressionConfig(Strict):
     max: float | None = None
     min: float | None = None
     exact: bool = False
+    reference_spp: int = Field(default=1024, ge=1, le=1 << 20,
+                               description="spp of a statistical reference (--update)")
 
     @model_validator(mode="after")
     def _bound(self) -> RegressionConfig:
