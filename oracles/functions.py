@@ -242,8 +242,8 @@ class FunctionOracle:
             return 2.0 * math.pi * s * s * gx * gy / area
         if p.name == "spike":
             half = 0.5 * p.line_width_px / self.width
-            return (self._edge_coverage(x0, x1, y0, y1, p.offset + half)
-                    - self._edge_coverage(x0, x1, y0, y1, p.offset - half))
+            return np.maximum(self._edge_coverage(x0, x1, y0, y1, p.offset + half)
+                              - self._edge_coverage(x0, x1, y0, y1, p.offset - half), 0.0)
         return self._edge_coverage(x0, x1, y0, y1, p.offset)
 
     def exact_image(self, width: int, height: int) -> np.ndarray:

@@ -190,6 +190,8 @@ def _model_at(model: type[BaseModel], loc: tuple) -> type[BaseModel] | None:
 def _user_error(exc: ValidationError, path: Path | None, model: type[BaseModel],
                 prefix: tuple = ()) -> UserError:
     errors = exc.errors(include_url=False)
+    # an unknown key usually explains the "missing" error beside it: report it first
+    errors.sort(key=lambda e: e["type"] != "extra_forbidden")
     err = errors[0]
     loc = tuple(str(p) for p in err["loc"])
     field = ".".join(prefix + loc) or None

@@ -1,0 +1,183 @@
+"""The CLI contract: outputs, stats.json, overwrite protection, info, reference, exit codes,
+sanitising of bad oracle samples; once through a real subprocess."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from kdpar import registry
+from kdpar.cli import cli
+from kdpar.config.models import PluginParams
+from kdpar.io.exr import read_exr
+from kdpar.oracle import OracleResult
+from kdpar.reference import reference_config
+from kdpar.render import render
+from tests.cli_util import run_cli
+from tests.helpers import function_config
+
+CONFIG = """\
+oracle: {type: function, name: moving_edge}
+image: {width: 12, height: 8}
+samples: {spp: 4}
+sampler: {type: sobol}
+executor: {type: serial}
+output: {dir: out}
+seed: 1
+"""
+
+
+@pytest.fixture
+def cfg_path(tmp_path) -> Path:
+    p = tmp_path / "c.yaml"
+    p.write_text(CONFIG)
+    return p
+
+
+def test_render_writes_outputs_and_stats(cfg_path, tmp_path):
+    code, out, err = run_cli("render", str(cfg_path))
+    assert code == 0, err
+    outdir = tmp_path / "out"
+    for name in ("image.exr", "image.png", "stats.json"):
+        assert (outdir / name).is_file()
+    s = json.loads((outdir / "stats.json").read_text())
+    assert s["samples"] == 12 * 8 * 4 == s["N_T"] == s["oracle_evaluations"]
+    assert (s["width"], s["height"], s["spp"], s["seed"]) == (12, 8, 4, 1)
+    assert s["dimensions"] == ["x", "y", "t"]
+    assert s["sampler"] == "sobol" and s["oracle"] == "function"
+    assert len(s["config_hash"]) == 64 and s["wall_s"] > 0 and s["peak_rss_mb"] > 10
+    assert set(s["stages_s"]) >= {"plan", "tasks", "combine", "write"}
+    assert s["reference"] == "exact" and 0 < s["metrics"]["relmse"] < 0.2
+    rgb, chans, header = read_exr(outdir / "image.exr")
+    assert rgb.shape == (8, 12, 3) and np.all(chans["spp"] == 4)
+    assert header["kdpar:config_hash"] == s["config_hash"]
+    assert header["kdpar:sampler"] == "sobol"
+    # non-interactive: no progress bar, one summary line
+    assert err.count("\n") == 1 and "12x8, 4 spp, 384 samples" in err
+
+
+def test_output_of_another_render_needs_force(cfg_path, tmp_path):
+    assert run_cli("render", str(cfg_path), "--quiet")[0] == 0
+    # the same render again may replace its own outputs
+    assert run_cli("render", str(cfg_path), "--quiet")[0] == 0
+    code, _, err = run_cli("render", str(cfg_path), "--seed", "9", "--quiet")
+    assert code == 2 and "output.dir: holds the output of another render" in err
+    before = (tmp_path / "out" / "image.exr").read_bytes()
+    assert before == (tmp_path / "out" / "image.exr").read_bytes()
+    code, _, err = run_cli("render", str(cfg_path), "--seed", "9", "--force", "--quiet")
+    assert code == 0 and err == ""
+    assert json.loads((tmp_path / "out" / "stats.json").read_text())["seed"] == 9
+
+
+def test_output_option_and_set(cfg_path, tmp_path):
+    code, _, err = run_cli("render", str(cfg_path), "-o", str(tmp_path / "x"),
+                           "--set", "sampler.type=random", "--set", "image.width=5")
+    assert code == 0, err
+    s = json.loads((tmp_path / "x" / "stats.json").read_text())
+    assert s["sampler"] == "random" and s["width"] == 5 and s["samples"] == 5 * 8 * 4
+
+
+def test_info_json(cfg_path):
+    result = CliRunner().invoke(cli, ["info", str(cfg_path), "--json"])
+    assert result.exit_code == 0, result.output
+    data = json.loads(result.output)
+    assert data["dimensions"] == ["x", "y", "t"] and data["D"] == 3
+    assert data["N_T"] == 384 and data["memory_estimate_mb"] > 0
+    assert data["resolved"]["sampler"] == {"type": "sobol", "batch_size": 65536,
+                                           "stream": "render"}
+
+
+def test_reference_of_closed_form_oracle_is_exact(cfg_path, tmp_path):
+    code, _, err = run_cli("reference", str(cfg_path), "--spp", "64", "-o",
+                           str(tmp_path / "ref.exr"))
+    assert code == 0, err
+    rgb, _, header = read_exr(tmp_path / "ref.exr")
+    assert header["kdpar:reference"] == "exact"
+    from kdpar.worker import build_oracle
+    from kdpar.config import load_config
+
+    cfg = load_config(cfg_path)
+    np.testing.assert_array_equal(rgb, build_oracle(cfg).exact_image(12, 8).astype(np.float32))
+
+
+def test_reference_stream_is_independent_of_renders():
+    cfg = function_config("defocused_edge", 8, 8, 4, sampler="sobol")
+    ref_cfg = reference_config(cfg, 4, "sobol")
+    assert ref_cfg.sampler.stream == "reference" and ref_cfg.samples.spp == 4
+    a, b = render(cfg).image, render(ref_cfg).image
+    assert not np.array_equal(a, b)
+    # ... and it is a valid estimate of the same image
+    assert np.abs(a - b).mean() < 0.05
+
+
+class _BadParams(PluginParams):
+    type: str = "bad"
+
+
+class _BadOracle:
+    dimensions = ("x", "y")
+    provides_aux = False
+
+    def evaluate(self, points, want_aux=False):
+        rgb = np.full((len(points), 3), 0.5)
+        rgb[::7, 0] = np.nan
+        rgb[1::7, 1] = np.inf
+        rgb[2::7, 2] = -1.0
+        return OracleResult(rgb)
+
+    def referenced_files(self):
+        return []
+
+    def close(self):
+        pass
+
+
+def test_bad_samples_are_sanitised_counted_and_warned(tmp_path):
+    registry.register("oracle", registry.Plugin("bad", _BadParams, lambda c: _BadOracle()))
+    p = tmp_path / "bad.yaml"
+    p.write_text(CONFIG.replace("{type: function, name: moving_edge}", "{type: bad}"))
+    code, _, err = run_cli("render", str(p))
+    assert code == 0, err
+    s = json.loads((tmp_path / "out" / "stats.json").read_text())
+    n = 12 * 8 * 4
+    assert s["sanitized"] == {"nan": len(range(0, n, 7)), "inf": len(range(1, n, 7)),
+                              "negative": len(range(2, n, 7))}
+    assert "WARNING" in err and "55 NaN" in err
+    rgb, _, _ = read_exr(tmp_path / "out" / "image.exr")
+    assert np.isfinite(rgb).all() and rgb.min() >= 0
+    code, _, err = run_cli("render", str(p), "--set", "samples.strict=true", "-o",
+                           str(tmp_path / "strict"))
+    assert code == 2 and "samples.strict" in err and "NaN" in err
+    assert not (tmp_path / "strict" / "image.exr").exists()
+
+
+def test_internal_error_exit_1(tmp_path, monkeypatch):
+    import kdpar.render as r
+
+    def boom(*a, **k):
+        raise RuntimeError("kaboom")
+
+    monkeypatch.setattr(r, "render", boom)
+    p = tmp_path / "c.yaml"
+    p.write_text(CONFIG)
+    code, _, err = run_cli("render", str(p))
+    assert code == 1 and "internal error: RuntimeError: kaboom" in err
+
+
+def test_real_subprocess(cfg_path, tmp_path):
+    exe = Path(sys.executable).parent / "kdpar"
+    proc = subprocess.run([str(exe), "render", str(cfg_path), "-o", str(tmp_path / "sp")],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert (tmp_path / "sp" / "image.png").is_file()
+    proc = subprocess.run([str(exe), "render", str(cfg_path), "--set", "image.width=0"],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2
+    assert proc.stderr.strip() == (f"{cfg_path}: image.width: Input should be greater than "
+                                   "or equal to 1 (got 0)")

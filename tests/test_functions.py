@@ -1,0 +1,87 @@
+"""The closed-form integrands: exact pixel images checked against independent estimates."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from oracles.functions import (
+    DIMENSIONS,
+    FunctionOracle,
+    FunctionParams,
+    clip_box_integral,
+    disc_cdf,
+)
+
+
+def test_disc_cdf_limits_and_quadrants():
+    r = 0.7
+    assert disc_cdf(5, 5, r) == pytest.approx(math.pi * r * r, rel=1e-14)
+    assert disc_cdf(0, 5, r) == pytest.approx(math.pi * r * r / 2, rel=1e-14)
+    assert disc_cdf(0, 0, r) == pytest.approx(math.pi * r * r / 4, rel=1e-14)
+    assert disc_cdf(-r, 3, r) == 0.0 and disc_cdf(3, -r, r) == 0.0
+    # a chord: the segment beyond x = a has area r^2 acos(a/r) - a sqrt(r^2 - a^2)
+    a = 0.3
+    seg = r * r * math.acos(a / r) - a * math.sqrt(r * r - a * a)
+    assert disc_cdf(5, 5, r) - disc_cdf(a, 5, r) == pytest.approx(seg, rel=1e-13)
+    assert disc_cdf(5, 5, r) - disc_cdf(5, a, r) == pytest.approx(seg, rel=1e-13)
+
+
+def test_clip_box_integral_against_quadrature():
+    rng = np.random.default_rng(3)
+    g = (np.arange(400) + 0.5) / 400  # midpoint rule, 400^2 points, smooth enough
+    for _ in range(5):
+        c, a1, a2, h = rng.uniform(-0.3, 0.6), rng.uniform(-1, 1), rng.uniform(-1, 1), 0.2
+        w1, w2 = np.meshgrid(g, g)
+        numeric = np.clip(c + a1 * w1 + a2 * w2, 0, h).mean()
+        exact = clip_box_integral(np.array([c]), [a1, a2], [np.zeros(1)] * 2,
+                                  [np.ones(1)] * 2, np.array([h]))[0]
+        assert exact == pytest.approx(numeric, abs=2e-5)
+    # a zero coefficient integrates as its range
+    v = clip_box_integral(np.array([0.1]), [0.0], [np.zeros(1)], [np.full(1, 2.0)],
+                          np.array([1.0]))
+    assert v[0] == pytest.approx(0.2)
+
+
+@pytest.mark.parametrize("name", sorted(DIMENSIONS))
+def test_exact_image_matches_monte_carlo(name):
+    w, h = 12, 10
+    o = FunctionOracle(FunctionParams(name=name), w, h)
+    assert o.dimensions == DIMENSIONS[name]
+    ex = o.exact_scalar(w, h)
+    rng = np.random.default_rng(11)
+    n = 1_200_000
+    pts = rng.random((n, len(o.dimensions)))
+    g = o.scalar(pts)
+    idx = (pts[:, 1] * h).astype(int) * w + (pts[:, 0] * w).astype(int)
+    cnt = np.bincount(idx, minlength=w * h).reshape(h, w)
+    mc = (np.bincount(idx, weights=g, minlength=w * h).reshape(h, w)) / cnt
+    var = np.bincount(idx, weights=g * g, minlength=w * h).reshape(h, w) / cnt - mc ** 2
+    # g is in [0, 1], so Var g <= E g (1 - E g): a bound that holds even where MC saw no hit
+    se = np.sqrt(np.maximum(np.maximum(var, ex * (1 - ex)), 0) / cnt) + 1e-12
+    z = np.abs(mc - ex) / se
+    assert z.max() < 5.0, (name, z.max())
+    assert ex.min() >= 0.0 and ex.max() <= 1.0 + 1e-12
+
+
+def test_rgb_mixes_inside_and_outside():
+    o = FunctionOracle(FunctionParams(name="edge", inside=(2, 1, 0), outside=(0, 0, 1)), 4, 4)
+    rgb = o.evaluate(np.array([[0.0, 0.5], [0.99, 0.5]])).rgb
+    np.testing.assert_array_equal(rgb, [[2, 1, 0], [0, 0, 1]])
+    img = o.exact_image(4, 4)
+    assert img.shape == (4, 4, 3)
+    np.testing.assert_allclose(img[:, 0], [[2, 1, 0]] * 4, atol=1e-12)
+
+
+def test_bad_parameters():
+    with pytest.raises(ValueError, match="slope names"):
+        FunctionParams(name="edge", slope={"t": 1.0})
+    with pytest.raises(ValueError, match="takes no slope"):
+        FunctionParams(name="disc", slope={"y": 1.0})
+    with pytest.raises(ValueError, match="non-negative"):
+        FunctionParams(name="disc", inside=(-1, 0, 0))
+    o = FunctionOracle(FunctionParams(name="edge"), 4, 4)
+    with pytest.raises(ValueError, match="shape"):
+        o.evaluate(np.zeros((3, 3)))
