@@ -9,8 +9,8 @@ from kdpar.config.load import validate_config
 
 
 def function_config(name: str, width: int = 16, height: int = 16, spp: int = 4,
-                    sampler: str | dict = "sobol", seed: int = 0, out: Path | str = "/tmp/kdpar-test",
-                    **oracle: Any):
+                    sampler: str | dict = "sobol", seed: int = 0,
+                    out: Path | str = "/tmp/kdpar-test", **oracle: Any):
     """A validated config rendering the closed-form integrand ``name``."""
     sampler_block = {"type": sampler} if isinstance(sampler, str) else dict(sampler)
     raw = {

@@ -99,8 +99,8 @@ def test_reference_of_closed_form_oracle_is_exact(cfg_path, tmp_path):
     assert code == 0, err
     rgb, _, header = read_exr(tmp_path / "ref.exr")
     assert header["kdpar:reference"] == "exact"
-    from kdpar.worker import build_oracle
     from kdpar.config import load_config
+    from kdpar.worker import build_oracle
 
     cfg = load_config(cfg_path)
     np.testing.assert_array_equal(rgb, build_oracle(cfg).exact_image(12, 8).astype(np.float32))
