@@ -105,3 +105,18 @@ def test_outputs_readable_by_oiiotool(tmp_path):
     assert "channel list: R, G, B, spp" in subprocess.run(
         [oiiotool, "--info", "-v", str(tmp_path / "a.exr")], capture_output=True, text=True,
         check=True).stdout
+
+
+def test_crop_and_mosaic():
+    from kdpar.io.images import crop, mosaic
+
+    a = np.arange(4 * 5 * 3, dtype=np.float64).reshape(4, 5, 3)
+    np.testing.assert_array_equal(crop(a, 1, 2, 4, 4), a[2:4, 1:4])
+    with pytest.raises(ValueError, match="outside"):
+        crop(a, 0, 0, 6, 1)
+    b = np.zeros((4, 5, 3))
+    m = mosaic([a, b], gap=1, background=0.5)
+    assert m.shape == (6, 13, 3)
+    np.testing.assert_array_equal(m[1:5, 1:6], a)
+    np.testing.assert_array_equal(m[1:5, 7:12], b)
+    assert np.all(m[0] == 0.5) and np.all(m[:, 6] == 0.5)

@@ -70,3 +70,38 @@ def write_png(path: str | Path, linear: np.ndarray, exposure: float = 0.0,
         out.close()
         if not ok:
             raise OSError(f"cannot write {path}: {out.geterror()}")
+
+
+def crop(image: np.ndarray, x0: int, y0: int, x1: int, y1: int) -> np.ndarray:
+    """The pixels ``[y0:y1, x0:x1]`` through OpenImageIO's ROI cut (bounds checked)."""
+    import OpenImageIO as oiio
+
+    h, w = image.shape[:2]
+    if not (0 <= x0 < x1 <= w and 0 <= y0 < y1 <= h):
+        raise ValueError(f"crop ({x0}, {y0})-({x1}, {y1}) is outside the {w}x{h} image")
+    src = oiio.ImageBuf(np.ascontiguousarray(image, dtype=np.float32))
+    out = oiio.ImageBufAlgo.cut(src, oiio.ROI(x0, x1, y0, y1))
+    return np.asarray(out.get_pixels(oiio.FLOAT)).reshape(y1 - y0, x1 - x0, -1)[..., :3]
+
+
+def mosaic(images: list[np.ndarray], columns: int | None = None, gap: int = 2,
+           background: float = 1.0) -> np.ndarray:
+    """Tile equally sized images in rows of ``columns`` with a ``gap``-pixel border,
+    pasted with OpenImageIO."""
+    import OpenImageIO as oiio
+
+    if not images:
+        raise ValueError("mosaic needs at least one image")
+    h, w = images[0].shape[:2]
+    if any(im.shape[:2] != (h, w) for im in images):
+        raise ValueError("mosaic images must have the same size")
+    cols = columns or len(images)
+    rows = -(-len(images) // cols)
+    W, H = cols * w + (cols + 1) * gap, rows * h + (rows + 1) * gap
+    dst = oiio.ImageBuf(oiio.ImageSpec(W, H, 3, oiio.FLOAT))
+    oiio.ImageBufAlgo.fill(dst, (background,) * 3)
+    for i, im in enumerate(images):
+        r, c = divmod(i, cols)
+        src = oiio.ImageBuf(np.ascontiguousarray(im[..., :3], dtype=np.float32))
+        oiio.ImageBufAlgo.paste(dst, gap + c * (w + gap), gap + r * (h + gap), 0, 0, src)
+    return np.asarray(dst.get_pixels(oiio.FLOAT)).reshape(H, W, 3)
