@@ -173,6 +173,38 @@ def compare(image: str, ref: str, as_json: bool) -> None:
             click.echo(f"{k:7s} {v:.6g}")
 
 
+@cli.command()
+@click.argument("configs", nargs=-1, required=True, type=click.Path(dir_okay=False))
+@click.option("--update", is_flag=True,
+              help="(Re)create the references first (deliberately: they are kept in the repo).")
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON object.")
+@click.option("-o", "--output", "out", type=click.Path(file_okay=False),
+              help="Folder for the rendered images (default: <tmp>/kdpar-check).")
+def check(configs: tuple[str, ...], update: bool, as_json: bool, out: str | None) -> None:
+    """Regression-check each CONFIG against the reference of its `regression` block.
+
+    Prints one line per config (metric, value, bound, pass/fail, time). Exit status: 0 when
+    all pass, 3 when any fails, 2 for a user error (FILE: FIELD: message).
+    """
+    from kdpar.check import check_configs, exit_status
+
+    _setup_logging(quiet=as_json)
+    results = check_configs(configs, update=update, root=Path(out).resolve() if out else None)
+    if as_json:
+        click.echo(json.dumps({"passed": all(r.passed for r in results),
+                               "checks": [r.to_json() for r in results]}, indent=2))
+    else:
+        for r in results:
+            if r.updated:
+                click.echo(f"UPDATED {r.reference} ({r.updated})")
+            click.echo(r.line())
+            if not r.passed and r.rendered is not None:
+                click.echo(f"      rendered: {r.rendered}  reference: {r.reference}")
+    status = exit_status(results)
+    if status:
+        sys.exit(status)  # click.exceptions.Exit would be swallowed by main()
+
+
 def main(argv: list[str] | None = None) -> None:
     """Entry point: runs the click group and maps errors to exit codes."""
     try:

@@ -6,3 +6,8 @@ sampler: {type: sobol}
 executor: {type: serial}
 output: {dir: ../../out/functions/disc}
 seed: 0
+regression:
+  reference: ../refs/functions/disc_64.exr
+  overrides: {image.width: 64, image.height: 64, samples.spp: 4}
+  metric: relmse
+  max: 0.0095   # 1.5 x the worst of 16 seeds (docs/regression_bounds.md)

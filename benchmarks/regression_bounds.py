@@ -1,0 +1,155 @@
+"""Measure the run-to-run (seed) and sampler-to-sampler spread of every regression check.
+
+For each config with a ``regression`` block, the reduced render is repeated with seeds
+0..S-1 for the configured sampler and for every other baseline at the same spp, and the
+block's metric is computed against the stored reference. The suggested bound is
+``MARGIN`` x the worst seed of the configured sampler (for psnr: the worst seed minus
+``PSNR_MARGIN_DB``), rounded outwards to two significant digits. Two deliberate
+regressions are measured beside it: half the spp (a budget bug) and the x axis mirrored.
+
+    .venv/bin/python benchmarks/regression_bounds.py [--seeds 16] [CONFIG ...]
+
+writes ``docs/regression_bounds.md`` (the table that docs/regression.md explains).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from kdpar import registry, sanitize
+from kdpar.check import load_target, read_reference
+from kdpar.metrics import all_metrics
+from kdpar.render import render
+
+ROOT = Path(__file__).resolve().parents[1]
+MARGIN = 1.5
+PSNR_MARGIN_DB = 1.0
+SAMPLERS = ("random", "stratified", "sobol", "kdpar")
+
+
+def round_out(v: float, up: bool) -> float:
+    """``v`` rounded to two significant digits, away from the measured values."""
+    if v == 0 or not math.isfinite(v):
+        return v
+    e = math.floor(math.log10(abs(v))) - 1
+    f = (math.ceil if up else math.floor)(v / 10 ** e)
+    return float(f * 10 ** e) if e < 0 else float(f * 10 ** e)
+
+
+def metric_of(cfg, ref: np.ndarray, metric: str) -> float:
+    return all_metrics(render(cfg).image, ref)[metric]
+
+
+def mirrored(cfg, ref, metric) -> float:
+    """The metric with every sample's x mirrored before the oracle sees it (x -> 1 - x)."""
+    original = sanitize.evaluate
+
+    def flipped(oracle, points, **kw):
+        points = np.array(points, copy=True)
+        points[:, 0] = 1.0 - points[:, 0]
+        return original(oracle, points, **kw)
+
+    sanitize.evaluate = flipped
+    try:
+        return metric_of(cfg, ref, metric)
+    finally:
+        sanitize.evaluate = original
+
+
+def measure(path: Path, seeds: int) -> dict:
+    target = load_target(path)
+    reg, cfg = target.regression, target.config
+    ref, _ = read_reference(reg.reference)
+    ref = np.asarray(ref, np.float64)
+    metric = reg.metric
+    row: dict = {"config": path.relative_to(ROOT) if path.is_relative_to(ROOT) else path,
+                 "metric": metric, "sampler": cfg.sampler.type, "spp": cfg.samples.spp,
+                 "size": f"{cfg.image.width}x{cfg.image.height}",
+                 "bound": reg.max if reg.max is not None else reg.min}
+    t0 = time.perf_counter()
+    per_sampler = {}
+    for name in SAMPLERS:
+        if name not in registry.names("sampler"):
+            continue
+        if name == cfg.sampler.type:
+            base = cfg
+        else:
+            base = cfg.replace(sampler=registry.get("sampler", name).params(type=name))
+        vals = [metric_of(base.replace(seed=s), ref, metric) for s in range(seeds)]
+        per_sampler[name] = vals
+    own = per_sampler[cfg.sampler.type]
+    row["seconds_per_render"] = (time.perf_counter() - t0) / sum(map(len, per_sampler.values()))
+    row["own"] = own
+    row["others"] = {k: v for k, v in per_sampler.items() if k != cfg.sampler.type}
+    higher_is_better = metric == "psnr"
+    if higher_is_better:
+        row["suggested"] = round_out(min(own) - PSNR_MARGIN_DB, up=False)
+    else:
+        row["suggested"] = round_out(MARGIN * max(own), up=True)
+    half = max(1, cfg.samples.spp // 2)
+    row["half_spp"] = metric_of(cfg.replace(samples=cfg.samples.model_copy(
+        update={"spp": half})), ref, metric) if half != cfg.samples.spp else float("nan")
+    row["mirrored"] = mirrored(cfg, ref, metric)
+    return row
+
+
+def fmt(v: float) -> str:
+    return f"{v:.3g}"
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("configs", nargs="*", type=Path)
+    ap.add_argument("--seeds", type=int, default=16)
+    ap.add_argument("--out", type=Path, default=ROOT / "docs" / "regression_bounds.md")
+    args = ap.parse_args(argv)
+    import yaml
+
+    paths = args.configs or sorted(p for p in (ROOT / "configs").rglob("*.yaml")
+                                   if isinstance(d := yaml.safe_load(p.read_text()), dict)
+                                   and "regression" in d)
+    rows = []
+    for p in paths:
+        row = measure(p.resolve(), args.seeds)
+        rows.append(row)
+        print(f"{row['config']}: own max {fmt(max(row['own']))} suggested "
+              f"{fmt(row['suggested'])} bound {row['bound']} half-spp {fmt(row['half_spp'])} "
+              f"mirrored {fmt(row['mirrored'])}", flush=True)
+    lines = [
+        "# Regression bounds: measured spread",
+        "",
+        f"Written by `benchmarks/regression_bounds.py --seeds {args.seeds}` (one run on the "
+        "development machine). Each value is the config's regression metric of the reduced "
+        "render against its stored reference. *own*: the configured sampler over seeds "
+        f"0..{args.seeds - 1} (min / median / max); the other samplers: median / max over "
+        f"the same seeds at the same spp; *suggested*: {MARGIN} x the worst seed (psnr: "
+        f"worst seed - {PSNR_MARGIN_DB} dB), two significant digits; *bound*: the one in the "
+        "config; *half spp* and *mirrored x*: two deliberate regressions (seed 0).",
+        "",
+        "| config | size, spp | sampler | metric | own min / med / max | other samplers "
+        "(med / max) | suggested | bound | half spp | mirrored x | s/render |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        own = r["own"]
+        others = "; ".join(f"{k} {fmt(float(np.median(v)))} / {fmt(max(v))}"
+                           for k, v in r["others"].items())
+        lines.append(
+            f"| `{r['config']}` | {r['size']}, {r['spp']} | {r['sampler']} | {r['metric']} | "
+            f"{fmt(min(own))} / {fmt(float(np.median(own)))} / {fmt(max(own))} | {others} | "
+            f"{fmt(r['suggested'])} | {r['bound']} | {fmt(r['half_spp'])} | "
+            f"{fmt(r['mirrored'])} | {r['seconds_per_render']:.2f} |")
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    print(f"-> {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
