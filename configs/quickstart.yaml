@@ -1,6 +1,7 @@
-# Quickstart: small and fast, rendered by `make demo`.
-oracle: {type: function, name: disc}
-image: {width: 256, height: 256}
+# Quickstart: small and fast, rendered by `make demo` (the analytic tracer, 2-D scene).
+scene: ../scenes/quickstart.yaml
+oracle: {type: analytic}
+image: {width: 256, height: 192}
 samples: {spp: 4}
 sampler: {type: sobol}
 executor: {type: serial}

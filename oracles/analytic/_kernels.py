@@ -1,0 +1,778 @@
+"""Numba kernels of the analytic tracer: intersection, BVH traversal, shading.
+
+Arrays and scalars in, arrays out. The scene crosses into the kernels as the flat arrays of
+:class:`oracles.analytic.scene.FlatScene` (layouts in the column constants below); the whole
+batch of samples is traced in one call of :func:`trace_batch`. Everything is
+single-threaded (``parallel=False``): kdpar shares the cores between processes.
+
+Moving objects translate linearly: at scene time ``tau`` an object sits at its rest
+position plus ``velocity * tau``. Intersection with a moving object is done against the
+object at rest with the ray origin moved by ``-velocity * tau``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+# -- flat array layouts (columns) ---------------------------------------------------------
+# spheres (n, 8): center xyz, radius, velocity xyz, material
+# planes (n, 7): point xyz, unit normal xyz, material
+# quads (n, 16): corner xyz, edge_u xyz, edge_v xyz, velocity xyz, material, w = n/|n|^2 xyz
+#   (n = edge_u x edge_v; w gives the parallelogram coordinates, Shirley's "in one weekend")
+# boxes (n, 10): min xyz, max xyz, velocity xyz, material
+# tris (n, 13): v0 xyz, e1 = v1 - v0 xyz, e2 = v2 - v0 xyz, unit normal xyz, material
+# bvh_b (m, 6): node lo xyz, hi xyz;  bvh_i (m, 2): (left child | first triangle, count);
+#   count == 0: inner node with children left and left + 1; count > 0: a leaf
+# meshes (k, 4): root node, velocity xyz
+# materials (n, 15): kind, color rgb, color2 rgb, checker scale, exponent, diffuse rgb,
+#   radiance rgb  (kind: 0 diffuse, 1 glossy, 2 mirror, 3 emissive)
+# point lights (n, 6): position xyz, intensity rgb
+# area lights (n, 16): corner xyz, edge_u xyz, edge_v xyz, radiance rgb, unit normal xyz, area
+# camera (24,): position xyz, forward xyz, right xyz, up xyz, tan(fov/2), aspect, aperture,
+#   focus distance, shutter open, shutter close, width, height, epsilon, background rgb
+DIFFUSE, GLOSSY, MIRROR, EMISSIVE = 0, 1, 2, 3
+MISS, SPHERE, PLANE, QUAD, BOX, TRIANGLE = -1, 0, 1, 2, 3, 4
+INF = np.inf
+STACK_SIZE = 96
+
+
+@njit(cache=True)
+def concentric_disk(u: float, v: float) -> tuple[float, float]:
+    """Shirley & Chiu (1997) concentric map of the unit square onto the unit disk."""
+    a = 2.0 * u - 1.0
+    b = 2.0 * v - 1.0
+    if a == 0.0 and b == 0.0:
+        return 0.0, 0.0
+    if abs(a) > abs(b):
+        r = a
+        phi = 0.25 * math.pi * (b / a)
+    else:
+        r = b
+        phi = 0.5 * math.pi - 0.25 * math.pi * (a / b)
+    return r * math.cos(phi), r * math.sin(phi)
+
+
+@njit(cache=True)
+def hit_sphere(ox, oy, oz, dx, dy, dz, cx, cy, cz, r, tmin, tmax):
+    """Nearest root of |o + t d - c|^2 = r^2 in (tmin, tmax), else inf (d need not be unit)."""
+    px = ox - cx
+    py = oy - cy
+    pz = oz - cz
+    a = dx * dx + dy * dy + dz * dz
+    hb = px * dx + py * dy + pz * dz
+    c = px * px + py * py + pz * pz - r * r
+    disc = hb * hb - a * c
+    if disc < 0.0:
+        return INF
+    s = math.sqrt(disc)
+    # numerically stable roots
+    q = -(hb + s) if hb >= 0.0 else -(hb - s)
+    t0 = q / a
+    t1 = c / q if q != 0.0 else t0
+    if t0 > t1:
+        t0, t1 = t1, t0
+    if tmin < t0 < tmax:
+        return t0
+    if tmin < t1 < tmax:
+        return t1
+    return INF
+
+
+@njit(cache=True)
+def hit_plane(ox, oy, oz, dx, dy, dz, px, py, pz, nx, ny, nz, tmin, tmax):
+    den = dx * nx + dy * ny + dz * nz
+    if den == 0.0:
+        return INF
+    t = ((px - ox) * nx + (py - oy) * ny + (pz - oz) * nz) / den
+    if tmin < t < tmax:
+        return t
+    return INF
+
+
+@njit(cache=True)
+def hit_quad(ox, oy, oz, dx, dy, dz, q, tmin, tmax):
+    """Parallelogram corner + a edge_u + b edge_v, a, b in [0, 1]; ``q`` a quads row
+    (the ray origin already moved into the quad's rest frame)."""
+    ux, uy, uz = q[3], q[4], q[5]
+    vx, vy, vz = q[6], q[7], q[8]
+    nx = uy * vz - uz * vy
+    ny = uz * vx - ux * vz
+    nz = ux * vy - uy * vx
+    den = dx * nx + dy * ny + dz * nz
+    if den == 0.0:
+        return INF
+    t = ((q[0] - ox) * nx + (q[1] - oy) * ny + (q[2] - oz) * nz) / den
+    if not (tmin < t < tmax):
+        return INF
+    hx = ox + t * dx - q[0]
+    hy = oy + t * dy - q[1]
+    hz = oz + t * dz - q[2]
+    wx, wy, wz = q[13], q[14], q[15]
+    # a = w . (h x v), b = w . (u x h)
+    a = wx * (hy * vz - hz * vy) + wy * (hz * vx - hx * vz) + wz * (hx * vy - hy * vx)
+    if a < 0.0 or a > 1.0:
+        return INF
+    b = wx * (uy * hz - uz * hy) + wy * (uz * hx - ux * hz) + wz * (ux * hy - uy * hx)
+    if b < 0.0 or b > 1.0:
+        return INF
+    return t
+
+
+@njit(cache=True)
+def hit_box(ox, oy, oz, ix, iy, iz, lox, loy, loz, hix, hiy, hiz, tmin, tmax):
+    """Slab test with the inverse direction; returns (entry, exit), entry > exit on a miss."""
+    t0 = (lox - ox) * ix
+    t1 = (hix - ox) * ix
+    if t0 > t1:
+        t0, t1 = t1, t0
+    ty0 = (loy - oy) * iy
+    ty1 = (hiy - oy) * iy
+    if ty0 > ty1:
+        ty0, ty1 = ty1, ty0
+    tz0 = (loz - oz) * iz
+    tz1 = (hiz - oz) * iz
+    if tz0 > tz1:
+        tz0, tz1 = tz1, tz0
+    # NaN-safe max/min (0 * inf on a slab face gives NaN: ignore that slab)
+    enter = t0 if t0 > ty0 or ty0 != ty0 else ty0
+    enter = enter if enter > tz0 or tz0 != tz0 else tz0
+    leave = t1 if t1 < ty1 or ty1 != ty1 else ty1
+    leave = leave if leave < tz1 or tz1 != tz1 else tz1
+    if enter < tmin:
+        enter = tmin
+    if leave > tmax:
+        leave = tmax
+    return enter, leave
+
+
+@njit(cache=True)
+def hit_solid_box(ox, oy, oz, dx, dy, dz, b, tmin, tmax):
+    """Nearest crossing of a box's surface in (tmin, tmax): the entry, or the exit from
+    inside."""
+    ix = 1.0 / dx if dx != 0.0 else INF
+    iy = 1.0 / dy if dy != 0.0 else INF
+    iz = 1.0 / dz if dz != 0.0 else INF
+    enter, leave = hit_box(ox, oy, oz, ix, iy, iz, b[0], b[1], b[2], b[3], b[4], b[5],
+                           -INF, INF)
+    if enter > leave:
+        return INF
+    if tmin < enter < tmax:
+        return enter
+    if tmin < leave < tmax:
+        return leave
+    return INF
+
+
+@njit(cache=True)
+def hit_triangle(ox, oy, oz, dx, dy, dz, tr, tmin, tmax):
+    """Moeller-Trumbore; ``tr`` a tris row."""
+    e1x, e1y, e1z = tr[3], tr[4], tr[5]
+    e2x, e2y, e2z = tr[6], tr[7], tr[8]
+    px = dy * e2z - dz * e2y
+    py = dz * e2x - dx * e2z
+    pz = dx * e2y - dy * e2x
+    det = e1x * px + e1y * py + e1z * pz
+    if det == 0.0:
+        return INF
+    inv = 1.0 / det
+    sx = ox - tr[0]
+    sy = oy - tr[1]
+    sz = oz - tr[2]
+    u = (sx * px + sy * py + sz * pz) * inv
+    if u < 0.0 or u > 1.0:
+        return INF
+    qx = sy * e1z - sz * e1y
+    qy = sz * e1x - sx * e1z
+    qz = sx * e1y - sy * e1x
+    v = (dx * qx + dy * qy + dz * qz) * inv
+    if v < 0.0 or u + v > 1.0:
+        return INF
+    t = (e2x * qx + e2y * qy + e2z * qz) * inv
+    if tmin < t < tmax:
+        return t
+    return INF
+
+
+@njit(cache=True)
+def bvh_hit(ox, oy, oz, dx, dy, dz, root, tris, bvh_b, bvh_i, tmin, tmax, any_hit, stack):
+    """Closest (or any) triangle hit below BVH node ``root``: (t, triangle) or (inf, -1)."""
+    ix = 1.0 / dx if dx != 0.0 else INF
+    iy = 1.0 / dy if dy != 0.0 else INF
+    iz = 1.0 / dz if dz != 0.0 else INF
+    best = tmax
+    best_tri = -1
+    b = bvh_b[root]
+    enter, leave = hit_box(ox, oy, oz, ix, iy, iz, b[0], b[1], b[2], b[3], b[4], b[5],
+                           tmin, best)
+    if enter > leave:
+        return INF, -1
+    sp = 0
+    stack[sp] = root
+    sp += 1
+    while sp > 0:
+        sp -= 1
+        node = stack[sp]
+        count = bvh_i[node, 1]
+        first = bvh_i[node, 0]
+        if count > 0:
+            for k in range(first, first + count):
+                t = hit_triangle(ox, oy, oz, dx, dy, dz, tris[k], tmin, best)
+                if t < best:
+                    best = t
+                    best_tri = k
+                    if any_hit:
+                        return best, best_tri
+            continue
+        left = first
+        right = first + 1
+        bl = bvh_b[left]
+        el, ll = hit_box(ox, oy, oz, ix, iy, iz, bl[0], bl[1], bl[2], bl[3], bl[4], bl[5],
+                         tmin, best)
+        br = bvh_b[right]
+        er, lr = hit_box(ox, oy, oz, ix, iy, iz, br[0], br[1], br[2], br[3], br[4], br[5],
+                         tmin, best)
+        hl = el <= ll
+        hr = er <= lr
+        if hl and hr:
+            # visit the nearer child first: push it last
+            if el <= er:
+                stack[sp] = right
+                stack[sp + 1] = left
+            else:
+                stack[sp] = left
+                stack[sp + 1] = right
+            sp += 2
+        elif hl:
+            stack[sp] = left
+            sp += 1
+        elif hr:
+            stack[sp] = right
+            sp += 1
+    if best_tri < 0:
+        return INF, -1
+    return best, best_tri
+
+
+@njit(cache=True)
+def closest_hit(ox, oy, oz, dx, dy, dz, tau, tmin, tmax, spheres, planes, quads, boxes,
+                tris, bvh_b, bvh_i, meshes, any_hit, stack):
+    """The nearest hit in (tmin, tmax) at scene time ``tau``: (t, kind, index).
+
+    ``index`` is the object's row (for a triangle: the triangle's row, and the mesh is
+    found from it by the caller). With ``any_hit`` it returns the first hit found.
+    """
+    best = tmax
+    kind = MISS
+    idx = -1
+    for i in range(spheres.shape[0]):
+        s = spheres[i]
+        t = hit_sphere(ox, oy, oz, dx, dy, dz, s[0] + s[4] * tau, s[1] + s[5] * tau,
+                       s[2] + s[6] * tau, s[3], tmin, best)
+        if t < best:
+            best, kind, idx = t, SPHERE, i
+            if any_hit:
+                return best, kind, idx
+    for i in range(planes.shape[0]):
+        p = planes[i]
+        t = hit_plane(ox, oy, oz, dx, dy, dz, p[0], p[1], p[2], p[3], p[4], p[5], tmin, best)
+        if t < best:
+            best, kind, idx = t, PLANE, i
+            if any_hit:
+                return best, kind, idx
+    for i in range(quads.shape[0]):
+        q = quads[i]
+        t = hit_quad(ox - q[9] * tau, oy - q[10] * tau, oz - q[11] * tau, dx, dy, dz, q,
+                     tmin, best)
+        if t < best:
+            best, kind, idx = t, QUAD, i
+            if any_hit:
+                return best, kind, idx
+    for i in range(boxes.shape[0]):
+        b = boxes[i]
+        t = hit_solid_box(ox - b[6] * tau, oy - b[7] * tau, oz - b[8] * tau, dx, dy, dz, b,
+                          tmin, best)
+        if t < best:
+            best, kind, idx = t, BOX, i
+            if any_hit:
+                return best, kind, idx
+    for i in range(meshes.shape[0]):
+        m = meshes[i]
+        t, k = bvh_hit(ox - m[1] * tau, oy - m[2] * tau, oz - m[3] * tau, dx, dy, dz,
+                       int(m[0]), tris, bvh_b, bvh_i, tmin, best, any_hit, stack)
+        if t < best:
+            best, kind, idx = t, TRIANGLE, k
+            if any_hit:
+                return best, kind, idx
+    return best, kind, idx
+
+
+@njit(cache=True)
+def _mesh_of(tri, mesh_first):
+    """The mesh owning triangle ``tri`` (``mesh_first`` ascending first-triangle rows)."""
+    m = 0
+    for i in range(mesh_first.shape[0]):
+        if mesh_first[i] <= tri:
+            m = i
+    return m
+
+
+@njit(cache=True)
+def surface(kind, idx, px, py, pz, tau, spheres, planes, quads, boxes, tris, meshes,
+            mesh_first):
+    """Geometric normal (not yet facing the ray), material and velocity at a hit."""
+    if kind == SPHERE:
+        s = spheres[idx]
+        nx = (px - s[0] - s[4] * tau) / s[3]
+        ny = (py - s[1] - s[5] * tau) / s[3]
+        nz = (pz - s[2] - s[6] * tau) / s[3]
+        return nx, ny, nz, int(s[7]), s[4], s[5], s[6]
+    if kind == PLANE:
+        p = planes[idx]
+        return p[3], p[4], p[5], int(p[6]), 0.0, 0.0, 0.0
+    if kind == QUAD:
+        q = quads[idx]
+        nx = q[4] * q[8] - q[5] * q[7]
+        ny = q[5] * q[6] - q[3] * q[8]
+        nz = q[3] * q[7] - q[4] * q[6]
+        inv = 1.0 / math.sqrt(nx * nx + ny * ny + nz * nz)
+        return nx * inv, ny * inv, nz * inv, int(q[12]), q[9], q[10], q[11]
+    if kind == BOX:
+        b = boxes[idx]
+        lx = px - b[6] * tau
+        ly = py - b[7] * tau
+        lz = pz - b[8] * tau
+        # the face the point is nearest to, relative to the box's size
+        best = INF
+        nx = ny = nz = 0.0
+        for a in range(3):
+            lo = b[a]
+            hi = b[a + 3]
+            c = lx if a == 0 else (ly if a == 1 else lz)
+            ext = hi - lo
+            d0 = abs(c - lo) / ext
+            d1 = abs(c - hi) / ext
+            if d0 < best:
+                best = d0
+                nx, ny, nz = (-1.0 if a == 0 else 0.0), (-1.0 if a == 1 else 0.0), \
+                    (-1.0 if a == 2 else 0.0)
+            if d1 < best:
+                best = d1
+                nx, ny, nz = (1.0 if a == 0 else 0.0), (1.0 if a == 1 else 0.0), \
+                    (1.0 if a == 2 else 0.0)
+        return nx, ny, nz, int(b[9]), b[6], b[7], b[8]
+    tr = tris[idx]
+    m = meshes[_mesh_of(idx, mesh_first)]
+    return tr[9], tr[10], tr[11], int(tr[12]), m[1], m[2], m[3]
+
+
+@njit(cache=True)
+def albedo(mat, px, py, pz, nx, ny, nz):
+    """The diffuse colour at p: ``color``, or a 3-D checker of ``color``/``color2`` with
+    cells of ``scale``, sampled half a cell along the normal (so that axis-aligned planes
+    never sit on a cell boundary)."""
+    s = mat[7]
+    if s <= 0.0:
+        return mat[1], mat[2], mat[3]
+    fx = math.floor((px + 0.5 * s * nx) / s)
+    fy = math.floor((py + 0.5 * s * ny) / s)
+    fz = math.floor((pz + 0.5 * s * nz) / s)
+    if (int(fx) + int(fy) + int(fz)) & 1:
+        return mat[4], mat[5], mat[6]
+    return mat[1], mat[2], mat[3]
+
+
+@njit(cache=True)
+def brdf(mat, kd_r, kd_g, kd_b, nx, ny, nz, wox, woy, woz, wix, wiy, wiz):
+    """f(wo, wi) of a diffuse (kd/pi) or glossy material (diffuse + normalised Blinn-Phong
+    ks (e+8)/(8 pi) cos^e theta_h)."""
+    inv_pi = 1.0 / math.pi
+    if mat[0] == DIFFUSE:
+        return kd_r * inv_pi, kd_g * inv_pi, kd_b * inv_pi
+    e = mat[8]
+    hx = wox + wix
+    hy = woy + wiy
+    hz = woz + wiz
+    hl = math.sqrt(hx * hx + hy * hy + hz * hz)
+    spec = 0.0
+    if hl > 0.0:
+        c = (hx * nx + hy * ny + hz * nz) / hl
+        if c > 0.0:
+            spec = (e + 8.0) / (8.0 * math.pi) * c ** e
+    return (mat[9] * inv_pi + mat[1] * spec, mat[10] * inv_pi + mat[2] * spec,
+            mat[11] * inv_pi + mat[3] * spec)
+
+
+@njit(cache=True)
+def trace_batch(points, cols, cam, spheres, planes, quads, boxes, tris, bvh_b, bvh_i,
+                meshes, mesh_first, materials, point_lights, area_lights, max_depth,
+                want_aux):
+    """Radiance (n, 3), depth (n,) and velocity (n, 3) of every sample point.
+
+    ``cols`` gives the column of x, y, t, lens_u, lens_v, light_u, light_v in ``points``
+    (-1 when the dimension is absent). Depth and velocity are filled only with ``want_aux``.
+    """
+    n = points.shape[0]
+    rgb = np.zeros((n, 3))
+    depth = np.full(n, np.inf)
+    vel = np.zeros((n, 3))
+    stack = np.empty(STACK_SIZE, np.int64)
+    cpx, cpy, cpz = cam[0], cam[1], cam[2]
+    fx, fy, fz = cam[3], cam[4], cam[5]
+    rx, ry, rz = cam[6], cam[7], cam[8]
+    ux, uy, uz = cam[9], cam[10], cam[11]
+    tan_half, aspect, aperture, focus = cam[12], cam[13], cam[14], cam[15]
+    t_open, t_close, _width, height, eps = cam[16], cam[17], cam[18], cam[19], cam[20]
+    bg_r, bg_g, bg_b = cam[21], cam[22], cam[23]
+    c1 = 0.5 * height / tan_half  # focal length in pixels
+    shutter = t_close - t_open
+    ct, cl, cm = cols[2], cols[3], cols[5]
+    for i in range(n):
+        sx = (2.0 * points[i, cols[0]] - 1.0) * tan_half * aspect
+        sy = (1.0 - 2.0 * points[i, cols[1]]) * tan_half
+        tau = t_open + points[i, ct] * shutter if ct >= 0 else t_open
+        dx = fx + sx * rx + sy * ux
+        dy = fy + sx * ry + sy * uy
+        dz = fz + sx * rz + sy * uz
+        ox, oy, oz = cpx, cpy, cpz
+        if cl >= 0:
+            # thin lens: the ray from a disk point to the in-focus point of the pinhole ray
+            lu, lv = concentric_disk(points[i, cl], points[i, cl + 1])
+            lu *= aperture
+            lv *= aperture
+            ox = cpx + lu * rx + lv * ux
+            oy = cpy + lu * ry + lv * uy
+            oz = cpz + lu * rz + lv * uz
+            dx = cpx + focus * dx - ox
+            dy = cpy + focus * dy - oy
+            dz = cpz + focus * dz - oz
+        inv = 1.0 / math.sqrt(dx * dx + dy * dy + dz * dz)
+        dx *= inv
+        dy *= inv
+        dz *= inv
+        lr = lg = lb = 0.0
+        tr_ = tg = tb = 1.0
+        for bounce in range(max_depth + 1):
+            t, kind, idx = closest_hit(ox, oy, oz, dx, dy, dz, tau, 0.0, INF, spheres,
+                                       planes, quads, boxes, tris, bvh_b, bvh_i, meshes,
+                                       False, stack)
+            if kind == MISS:
+                lr += tr_ * bg_r
+                lg += tg * bg_g
+                lb += tb * bg_b
+                break
+            px = ox + t * dx
+            py = oy + t * dy
+            pz = oz + t * dz
+            nx, ny, nz, mi, vx, vy, vz = surface(kind, idx, px, py, pz, tau, spheres, planes,
+                                                 quads, boxes, tris, meshes, mesh_first)
+            if bounce == 0 and want_aux:
+                depth[i] = t
+                if ct >= 0:
+                    # d/dt of the hit's projection (pixels) and of its distance; t in [0, 1]
+                    # spans the shutter, so world velocity scales by the shutter length
+                    wx = vx * shutter
+                    wy = vy * shutter
+                    wz = vz * shutter
+                    qx = px - cpx
+                    qy = py - cpy
+                    qz = pz - cpz
+                    zf = qx * fx + qy * fy + qz * fz
+                    if zf > 0.0:
+                        zr = qx * rx + qy * ry + qz * rz
+                        zu = qx * ux + qy * uy + qz * uz
+                        dzf = wx * fx + wy * fy + wz * fz
+                        dzr = wx * rx + wy * ry + wz * rz
+                        dzu = wx * ux + wy * uy + wz * uz
+                        vel[i, 0] = c1 * (dzr * zf - zr * dzf) / (zf * zf)
+                        vel[i, 1] = -c1 * (dzu * zf - zu * dzf) / (zf * zf)
+                    vel[i, 2] = ((px - ox) * wx + (py - oy) * wy + (pz - oz) * wz) / t
+            # shade with the normal facing the incoming ray
+            if nx * dx + ny * dy + nz * dz > 0.0:
+                nx, ny, nz = -nx, -ny, -nz
+            mat = materials[mi]
+            kindm = mat[0]
+            if kindm == EMISSIVE:
+                lr += tr_ * mat[12]
+                lg += tg * mat[13]
+                lb += tb * mat[14]
+                break
+            sox = px + eps * nx
+            soy = py + eps * ny
+            soz = pz + eps * nz
+            if kindm == MIRROR:
+                tr_ *= mat[1]
+                tg *= mat[2]
+                tb *= mat[3]
+                c = 2.0 * (dx * nx + dy * ny + dz * nz)
+                dx -= c * nx
+                dy -= c * ny
+                dz -= c * nz
+                ox, oy, oz = sox, soy, soz
+                continue
+            kr, kg, kb = albedo(mat, px, py, pz, nx, ny, nz)
+            er = eg = eb = 0.0
+            for j in range(point_lights.shape[0]):
+                pl = point_lights[j]
+                wix = pl[0] - px
+                wiy = pl[1] - py
+                wiz = pl[2] - pz
+                d2 = wix * wix + wiy * wiy + wiz * wiz
+                dist = math.sqrt(d2)
+                wix /= dist
+                wiy /= dist
+                wiz /= dist
+                cos_s = wix * nx + wiy * ny + wiz * nz
+                if cos_s <= 0.0:
+                    continue
+                ts, ks, _ = closest_hit(sox, soy, soz, wix, wiy, wiz, tau, 0.0, dist - eps,
+                                        spheres, planes, quads, boxes, tris, bvh_b, bvh_i,
+                                        meshes, True, stack)
+                if ks != MISS:
+                    continue
+                f0, f1, f2 = brdf(mat, kr, kg, kb, nx, ny, nz, -dx, -dy, -dz, wix, wiy, wiz)
+                g = cos_s / d2  # point light: E = I cos(theta) / r^2
+                er += f0 * pl[3] * g
+                eg += f1 * pl[4] * g
+                eb += f2 * pl[5] * g
+            if cm >= 0:
+                su = points[i, cm]
+                sv = points[i, cm + 1]
+                for j in range(area_lights.shape[0]):
+                    al = area_lights[j]
+                    wix = al[0] + su * al[3] + sv * al[6] - px
+                    wiy = al[1] + su * al[4] + sv * al[7] - py
+                    wiz = al[2] + su * al[5] + sv * al[8] - pz
+                    d2 = wix * wix + wiy * wiy + wiz * wiz
+                    dist = math.sqrt(d2)
+                    wix /= dist
+                    wiy /= dist
+                    wiz /= dist
+                    cos_s = wix * nx + wiy * ny + wiz * nz
+                    cos_l = -(wix * al[12] + wiy * al[13] + wiz * al[14])
+                    if cos_s <= 0.0 or cos_l <= 0.0:
+                        continue
+                    ts, ks, _ = closest_hit(sox, soy, soz, wix, wiy, wiz, tau, 0.0,
+                                            dist - eps, spheres, planes, quads, boxes, tris,
+                                            bvh_b, bvh_i, meshes, True, stack)
+                    if ks != MISS:
+                        continue
+                    f0, f1, f2 = brdf(mat, kr, kg, kb, nx, ny, nz, -dx, -dy, -dz,
+                                      wix, wiy, wiz)
+                    # area sampling, pdf 1/A: L cos_s cos_l / r^2 * A
+                    g = cos_s * cos_l / d2 * al[15]
+                    er += f0 * al[9] * g
+                    eg += f1 * al[10] * g
+                    eb += f2 * al[11] * g
+            lr += tr_ * er
+            lg += tg * eg
+            lb += tb * eb
+            break
+        rgb[i, 0] = lr
+        rgb[i, 1] = lg
+        rgb[i, 2] = lb
+    return rgb, depth, vel
+
+
+@njit(cache=True)
+def first_hits(orig, dirs, tmax, spheres, planes, quads, boxes, tris, bvh_b, bvh_i, meshes,
+               tau):
+    """Nearest hit distance and kind of each ray (tests, benchmarks)."""
+    n = orig.shape[0]
+    ts = np.full(n, np.inf)
+    kinds = np.full(n, MISS, np.int64)
+    idxs = np.full(n, -1, np.int64)
+    stack = np.empty(STACK_SIZE, np.int64)
+    for i in range(n):
+        t, k, j = closest_hit(orig[i, 0], orig[i, 1], orig[i, 2], dirs[i, 0], dirs[i, 1],
+                              dirs[i, 2], tau, 0.0, tmax, spheres, planes, quads, boxes,
+                              tris, bvh_b, bvh_i, meshes, False, stack)
+        if k != MISS:
+            ts[i] = t
+            kinds[i] = k
+            idxs[i] = j
+    return ts, kinds, idxs
+
+
+@njit(cache=True)
+def brute_force_triangles(orig, dirs, tris):
+    """Nearest triangle hit of each ray by testing every triangle (the BVH's check)."""
+    n = orig.shape[0]
+    ts = np.full(n, np.inf)
+    idxs = np.full(n, -1, np.int64)
+    for i in range(n):
+        best = INF
+        for k in range(tris.shape[0]):
+            t = hit_triangle(orig[i, 0], orig[i, 1], orig[i, 2], dirs[i, 0], dirs[i, 1],
+                             dirs[i, 2], tris[k], 0.0, best)
+            if t < best:
+                best = t
+                idxs[i] = k
+        ts[i] = best
+    return ts, idxs
+
+
+# -- BVH build ----------------------------------------------------------------------------
+@njit(cache=True)
+def build_bvh(lo, hi, leaf_size, n_bins):
+    """Binned-SAH BVH over boxes ``lo``/``hi`` (n, 3).
+
+    Returns (perm, node_b (m, 6), node_i (m, 2)): node 0 is the root; an inner node has
+    count 0 and children ``left, left + 1``; a leaf covers ``perm[first:first + count]``.
+    """
+    n = lo.shape[0]
+    cen = 0.5 * (lo + hi)
+    perm = np.arange(n)
+    cap = max(1, 2 * n)
+    node_b = np.empty((cap, 6))
+    node_i = np.zeros((cap, 2), np.int64)
+    node_start = np.zeros(cap, np.int64)
+    node_end = np.zeros(cap, np.int64)
+    n_nodes = 1
+    node_start[0] = 0
+    node_end[0] = n
+    todo = np.empty(128, np.int64)
+    sp = 0
+    todo[sp] = 0
+    sp += 1
+    bin_cnt = np.zeros(n_bins, np.int64)
+    bin_lo = np.empty((n_bins, 3))
+    bin_hi = np.empty((n_bins, 3))
+    right_area = np.empty(n_bins)
+    right_cnt = np.empty(n_bins, np.int64)
+    while sp > 0:
+        sp -= 1
+        node = todo[sp]
+        s = node_start[node]
+        e = node_end[node]
+        blo = np.full(3, np.inf)
+        bhi = np.full(3, -np.inf)
+        clo = np.full(3, np.inf)
+        chi = np.full(3, -np.inf)
+        for k in range(s, e):
+            p = perm[k]
+            for a in range(3):
+                blo[a] = min(blo[a], lo[p, a])
+                bhi[a] = max(bhi[a], hi[p, a])
+                clo[a] = min(clo[a], cen[p, a])
+                chi[a] = max(chi[a], cen[p, a])
+        for a in range(3):
+            node_b[node, a] = blo[a]
+            node_b[node, a + 3] = bhi[a]
+        count = e - s
+        if count <= leaf_size:
+            node_i[node, 0] = s
+            node_i[node, 1] = count
+            continue
+        # best SAH split over all axes
+        best_cost = np.inf
+        best_axis = -1
+        best_bin = -1
+        for a in range(3):
+            ext = chi[a] - clo[a]
+            if ext <= 0.0:
+                continue
+            for b in range(n_bins):
+                bin_cnt[b] = 0
+                for c in range(3):
+                    bin_lo[b, c] = np.inf
+                    bin_hi[b, c] = -np.inf
+            scale = n_bins / ext
+            for k in range(s, e):
+                p = perm[k]
+                b = int((cen[p, a] - clo[a]) * scale)
+                if b >= n_bins:
+                    b = n_bins - 1
+                bin_cnt[b] += 1
+                for c in range(3):
+                    bin_lo[b, c] = min(bin_lo[b, c], lo[p, c])
+                    bin_hi[b, c] = max(bin_hi[b, c], hi[p, c])
+            # sweep from the right
+            rl0 = rl1 = rl2 = np.inf
+            rh0 = rh1 = rh2 = -np.inf
+            rc = 0
+            for b in range(n_bins - 1, 0, -1):
+                rc += bin_cnt[b]
+                rl0 = min(rl0, bin_lo[b, 0])
+                rl1 = min(rl1, bin_lo[b, 1])
+                rl2 = min(rl2, bin_lo[b, 2])
+                rh0 = max(rh0, bin_hi[b, 0])
+                rh1 = max(rh1, bin_hi[b, 1])
+                rh2 = max(rh2, bin_hi[b, 2])
+                ex, ey, ez = rh0 - rl0, rh1 - rl1, rh2 - rl2
+                right_area[b] = ex * ey + ey * ez + ez * ex if rc > 0 else 0.0
+                right_cnt[b] = rc
+            ll0 = ll1 = ll2 = np.inf
+            lh0 = lh1 = lh2 = -np.inf
+            lc = 0
+            for b in range(n_bins - 1):
+                lc += bin_cnt[b]
+                ll0 = min(ll0, bin_lo[b, 0])
+                ll1 = min(ll1, bin_lo[b, 1])
+                ll2 = min(ll2, bin_lo[b, 2])
+                lh0 = max(lh0, bin_hi[b, 0])
+                lh1 = max(lh1, bin_hi[b, 1])
+                lh2 = max(lh2, bin_hi[b, 2])
+                if lc == 0 or right_cnt[b + 1] == 0:
+                    continue
+                ex, ey, ez = lh0 - ll0, lh1 - ll1, lh2 - ll2
+                cost = (ex * ey + ey * ez + ez * ex) * lc + right_area[b + 1] * right_cnt[b + 1]
+                if cost < best_cost:
+                    best_cost = cost
+                    best_axis = a
+                    best_bin = b
+        mid = s
+        if best_axis >= 0:
+            a = best_axis
+            scale = n_bins / (chi[a] - clo[a])
+            i = s
+            j = e - 1
+            while i <= j:
+                b = int((cen[perm[i], a] - clo[a]) * scale)
+                if b >= n_bins:
+                    b = n_bins - 1
+                if b <= best_bin:
+                    i += 1
+                else:
+                    tmp = perm[i]
+                    perm[i] = perm[j]
+                    perm[j] = tmp
+                    j -= 1
+            mid = i
+        if mid <= s or mid >= e:
+            mid = (s + e) // 2  # all centroids coincide: split the range in half
+        left = n_nodes
+        n_nodes += 2
+        node_i[node, 0] = left
+        node_i[node, 1] = 0
+        node_start[left] = s
+        node_end[left] = mid
+        node_start[left + 1] = mid
+        node_end[left + 1] = e
+        if sp + 2 > todo.shape[0]:
+            grown = np.empty(2 * todo.shape[0], np.int64)
+            grown[:sp] = todo[:sp]
+            todo = grown
+        todo[sp] = left
+        todo[sp + 1] = left + 1
+        sp += 2
+    return perm, node_b[:n_nodes].copy(), node_i[:n_nodes].copy()
+
+
+@njit(cache=True)
+def bvh_depth(node_i):
+    """Maximum depth of a BVH (root depth 1), to check the traversal stack suffices."""
+    m = node_i.shape[0]
+    d = np.zeros(m, np.int64)
+    d[0] = 1
+    best = 1
+    for k in range(m):
+        if node_i[k, 1] == 0:
+            c = node_i[k, 0]
+            d[c] = d[k] + 1
+            d[c + 1] = d[k] + 1
+            if d[k] + 1 > best:
+                best = d[k] + 1
+    return best

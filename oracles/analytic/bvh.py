@@ -1,0 +1,68 @@
+"""Bounding volume hierarchies over triangles, as flat arrays.
+
+Each mesh object gets its own binned-SAH BVH (:func:`_kernels.build_bvh`, leaves of at
+most ``LEAF_SIZE`` triangles) so that it can move with its own velocity; the meshes' nodes
+and triangles are concatenated. Invariants (checked by the tests): every node's box holds
+its children's boxes and its triangles; the leaves of a mesh cover each of its triangles
+exactly once; children follow their parent (``left > parent``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from oracles.analytic import _kernels
+
+LEAF_SIZE = 4
+N_BINS = 16
+
+
+def triangle_rows(tri: np.ndarray, material: np.ndarray) -> np.ndarray:
+    """Kernel rows (v0, e1, e2, unit normal, material) of triangles ``(n, 3, 3)``."""
+    v0 = tri[:, 0]
+    e1 = tri[:, 1] - v0
+    e2 = tri[:, 2] - v0
+    n = np.cross(e1, e2)
+    length = np.linalg.norm(n, axis=1, keepdims=True)
+    n = np.divide(n, length, out=np.zeros_like(n), where=length > 0)
+    return np.ascontiguousarray(np.hstack([v0, e1, e2, n, material[:, None]]))
+
+
+def build(tri: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """BVH over triangles ``(n, 3, 3)``: (perm, node boxes (m, 6), node ints (m, 2))."""
+    tri = np.asarray(tri, dtype=np.float64)
+    lo = np.ascontiguousarray(tri.min(axis=1))
+    hi = np.ascontiguousarray(tri.max(axis=1))
+    perm, nb, ni = _kernels.build_bvh(lo, hi, LEAF_SIZE, N_BINS)
+    depth = _kernels.bvh_depth(ni)
+    if depth + 2 > _kernels.STACK_SIZE:
+        raise RuntimeError(f"BVH depth {depth} exceeds the traversal stack")
+    return perm, nb, ni
+
+
+def build_scene_bvh(blocks: list[np.ndarray], mats: list[np.ndarray],
+                    velocities: list[list[float]]):
+    """Concatenated triangles, BVH nodes, mesh rows (root, velocity) and first triangles."""
+    tris, nbs, nis, meshes, firsts = [], [], [], [], []
+    n_tri = 0
+    n_node = 0
+    for tri, mat, vel in zip(blocks, mats, velocities, strict=True):
+        perm, nb, ni = build(tri)
+        rows = triangle_rows(tri[perm], mat[perm])
+        ni = ni.copy()
+        inner = ni[:, 1] == 0
+        ni[inner, 0] += n_node
+        ni[~inner, 0] += n_tri
+        tris.append(rows)
+        nbs.append(nb)
+        nis.append(ni)
+        meshes.append([n_node, *vel])
+        firsts.append(n_tri)
+        n_tri += len(rows)
+        n_node += len(nb)
+    if not tris:
+        return (np.zeros((0, 13)), np.zeros((1, 6)), np.zeros((1, 2), np.int64),
+                np.zeros((0, 4)), np.zeros(0, np.int64))
+    return (np.ascontiguousarray(np.vstack(tris)), np.ascontiguousarray(np.vstack(nbs)),
+            np.ascontiguousarray(np.vstack(nis)), np.array(meshes, dtype=np.float64),
+            np.array(firsts, dtype=np.int64))

@@ -1,0 +1,488 @@
+"""The analytic tracer's scene file: YAML, validated into pydantic models, then flattened.
+
+Top-level keys: ``camera`` (required), ``background``, ``materials``, ``objects``,
+``lights``. Every block forbids unknown keys (with a suggestion of the closest valid one),
+every number must be finite, and every error is a :class:`kdpar.errors.UserError` naming
+the scene (or mesh) file and the field, e.g. ``scene.yaml: objects[2].radius: ...``.
+
+==================  =====================================================================
+block               keys (defaults)
+==================  =====================================================================
+``camera``          ``position``, ``look_at``, ``up`` [0, 1, 0], ``fov`` 40 (vertical,
+                    degrees), ``aperture`` 0 (thin-lens radius, world units),
+                    ``focus_distance`` (|look_at - position|), ``shutter`` [0, 1]
+``background``      radiance of rays that escape, [0, 0, 0] (it lights nothing)
+``materials``       name -> ``{type: diffuse, color | checker: {colors: [a, b], scale}}``,
+                    ``{type: glossy, color, exponent, diffuse [0, 0, 0]}``,
+                    ``{type: mirror, color}``, ``{type: emissive, radiance}``
+``objects``         ``sphere`` (center, radius), ``plane`` (point, normal), ``quad``
+                    (corner, edge_u, edge_v), ``box`` (min, max), ``mesh`` (``file`` or
+                    ``generator``, translate, rotate, scale); each with ``material`` and,
+                    except planes, ``velocity`` [0, 0, 0] (world units per unit of scene
+                    time: at time tau the object is at rest position + velocity * tau)
+``lights``          ``{type: point, position, intensity}``, ``{type: area, corner,
+                    edge_u, edge_v, radiance}`` (one-sided: it emits towards
+                    edge_u x edge_v)
+==================  =====================================================================
+
+Mesh ``file`` paths are relative to the scene file's folder. ``rotate`` is in degrees about
+x, then y, then z (R = Rz Ry Rx); a vertex becomes ``R (scale * v) + translate``.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import numpy as np
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from kdpar.errors import UserError
+
+NonNeg = Annotated[float, Field(ge=0)]
+Vec3 = tuple[float, float, float]
+Color = tuple[NonNeg, NonNeg, NonNeg]
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+
+class Camera(_Model):
+    position: Vec3
+    look_at: Vec3
+    up: Vec3 = (0.0, 1.0, 0.0)
+    fov: float = Field(default=40.0, gt=0, lt=180)
+    aperture: float = Field(default=0.0, ge=0)
+    focus_distance: float | None = Field(default=None, gt=0)
+    shutter: tuple[float, float] = (0.0, 1.0)
+
+
+class Checker(_Model):
+    colors: tuple[Color, Color]
+    scale: float = Field(default=1.0, gt=0)
+
+
+class Diffuse(_Model):
+    type: Literal["diffuse"]
+    color: Color | None = None
+    checker: Checker | None = None
+
+
+class Glossy(_Model):
+    type: Literal["glossy"]
+    color: Color
+    exponent: float = Field(gt=0, le=1e5)
+    diffuse: Color = (0.0, 0.0, 0.0)
+
+
+class Mirror(_Model):
+    type: Literal["mirror"]
+    color: Color = (1.0, 1.0, 1.0)
+
+
+class Emissive(_Model):
+    type: Literal["emissive"]
+    radiance: Color
+
+
+class Sphere(_Model):
+    type: Literal["sphere"]
+    center: Vec3
+    radius: float = Field(gt=0)
+    material: str
+    velocity: Vec3 = (0.0, 0.0, 0.0)
+
+
+class Plane(_Model):
+    type: Literal["plane"]
+    point: Vec3
+    normal: Vec3
+    material: str
+
+
+class Quad(_Model):
+    type: Literal["quad"]
+    corner: Vec3
+    edge_u: Vec3
+    edge_v: Vec3
+    material: str
+    velocity: Vec3 = (0.0, 0.0, 0.0)
+
+
+class Box(_Model):
+    type: Literal["box"]
+    min: Vec3
+    max: Vec3
+    material: str
+    velocity: Vec3 = (0.0, 0.0, 0.0)
+
+
+class Generator(_Model):
+    """A procedurally generated mesh (see :mod:`oracles.analytic.meshgen`)."""
+
+    type: Literal["knot"]
+    p: int = Field(default=2, ge=1, le=16)
+    q: int = Field(default=3, ge=1, le=16)
+    segments: int = Field(default=2048, ge=8, le=1 << 16)
+    sides: int = Field(default=64, ge=3, le=4096)
+    tube: float = Field(default=0.18, gt=0)
+    spikes: int = Field(default=180, ge=0, le=1 << 16)
+    spike_height: float = Field(default=0.9, ge=0)
+    ridges: int = Field(default=24, ge=0, le=4096)
+    ridge_depth: float = Field(default=0.08, ge=0, lt=1)
+
+
+class Mesh(_Model):
+    type: Literal["mesh"]
+    file: str | None = None
+    generator: Generator | None = None
+    translate: Vec3 = (0.0, 0.0, 0.0)
+    rotate: Vec3 = (0.0, 0.0, 0.0)
+    scale: Annotated[float, Field(gt=0)] | tuple[Annotated[float, Field(gt=0)], ...] = 1.0
+    material: str
+    velocity: Vec3 = (0.0, 0.0, 0.0)
+
+
+class PointLight(_Model):
+    type: Literal["point"]
+    position: Vec3
+    intensity: Color
+
+
+class AreaLight(_Model):
+    type: Literal["area"]
+    corner: Vec3
+    edge_u: Vec3
+    edge_v: Vec3
+    radiance: Color
+
+
+MaterialModel = Annotated[Diffuse | Glossy | Mirror | Emissive, Field(discriminator="type")]
+ObjectModel = Annotated[Sphere | Plane | Quad | Box | Mesh, Field(discriminator="type")]
+LightModel = Annotated[PointLight | AreaLight, Field(discriminator="type")]
+
+TAGGED: dict[str, dict[str, type[_Model]]] = {
+    "materials": {"diffuse": Diffuse, "glossy": Glossy, "mirror": Mirror,
+                  "emissive": Emissive},
+    "objects": {"sphere": Sphere, "plane": Plane, "quad": Quad, "box": Box, "mesh": Mesh},
+    "lights": {"point": PointLight, "area": AreaLight},
+}
+
+
+class SceneModel(_Model):
+    camera: Camera
+    background: Color = (0.0, 0.0, 0.0)
+    materials: dict[str, MaterialModel] = Field(default_factory=dict)
+    objects: list[ObjectModel] = Field(default_factory=list)
+    lights: list[LightModel] = Field(default_factory=list)
+
+
+# -- errors -------------------------------------------------------------------------------
+def _suggest(key: str, names) -> str:
+    close = difflib.get_close_matches(str(key), list(names), n=1, cutoff=0.5)
+    return f"; did you mean '{close[0]}'?" if close else ""
+
+
+def field_path(loc: tuple) -> str:
+    """``('objects', 2, 'sphere', 'radius')`` -> ``objects[2].radius``."""
+    parts: list[str] = []
+    loc = list(loc)
+    if len(loc) > 2 and loc[0] in TAGGED and loc[2] in TAGGED[loc[0]]:
+        del loc[2]
+    for i, p in enumerate(loc):
+        if isinstance(p, int) and not (i >= 1 and loc[0] == "materials" and i == 1):
+            if parts:
+                parts[-1] += f"[{p}]"
+            else:
+                parts.append(f"[{p}]")
+        else:
+            parts.append(str(p))
+    return ".".join(parts)
+
+
+def _holder(loc: tuple) -> type[BaseModel] | None:
+    """The model class holding the last key of ``loc`` (for key suggestions)."""
+    loc = list(loc)
+    model: Any = SceneModel
+    i = 0
+    while i < len(loc):
+        part = loc[i]
+        if model is SceneModel and part in TAGGED:
+            if i + 2 < len(loc) and loc[i + 2] in TAGGED[part]:
+                model = TAGGED[part][loc[i + 2]]
+                i += 3
+                continue
+            return None
+        if not (isinstance(model, type) and issubclass(model, BaseModel)):
+            return None
+        f = model.model_fields.get(str(part))
+        if f is None:
+            return None
+        ann = f.annotation
+        cands = [a for a in (getattr(ann, "__args__", ()) or (ann,))
+                 if isinstance(a, type) and issubclass(a, BaseModel)]
+        model = cands[0] if cands else ann
+        i += 1
+    return model if isinstance(model, type) and issubclass(model, BaseModel) else None
+
+
+def _validation_error(exc: ValidationError, path: Path) -> UserError:
+    err = exc.errors(include_url=False)[0]
+    loc = tuple(err["loc"])
+    kind = err["type"]
+    if kind == "extra_forbidden":
+        holder = _holder(loc[:-1]) if loc[:-1] else SceneModel
+        msg = f"unknown key '{loc[-1]}'" + _suggest(loc[-1], holder.model_fields if holder
+                                                    else ())
+    elif kind == "missing":
+        msg = "missing required key"
+    elif kind in ("union_tag_invalid", "union_tag_not_found"):
+        block = loc[0] if loc else ""
+        tags = list(TAGGED.get(block, {}))
+        got = (err.get("ctx") or {}).get("tag", "")
+        msg = (f"unknown type '{got}'" + _suggest(got, tags) if got else "missing 'type'")
+        msg += f" (one of: {', '.join(tags)})"
+    else:
+        msg = err["msg"]
+        if msg.startswith("Value error, "):
+            msg = msg[len("Value error, "):]
+        got = err.get("input")
+        if not isinstance(got, dict | list):
+            msg += f" (got {got!r})"
+    return UserError(msg, path, field_path(loc) or None)
+
+
+# -- loading ------------------------------------------------------------------------------
+def read_scene(path: Path) -> SceneModel:
+    """Parse and validate a scene file (geometry checks included, meshes not loaded)."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise UserError(f"cannot read scene: {exc}", path) from None
+    try:
+        raw = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f"line {mark.line + 1}, column {mark.column + 1}" if mark else None
+        raise UserError(f"invalid YAML: {getattr(exc, 'problem', None) or exc}", path,
+                        where) from None
+    if not isinstance(raw, dict):
+        raise UserError("a scene must be a mapping with at least 'camera'", path)
+    try:
+        scene = SceneModel.model_validate(raw)
+    except ValidationError as exc:
+        raise _validation_error(exc, path) from None
+    check_scene(scene, path)
+    return scene
+
+
+def _norm(v) -> float:
+    return math.sqrt(sum(c * c for c in v))
+
+
+def _cross(a, b) -> tuple[float, float, float]:
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+def check_scene(scene: SceneModel, path: Path) -> None:
+    """Geometric checks pydantic cannot express; each names its field."""
+    cam = scene.camera
+    fwd = tuple(b - a for a, b in zip(cam.position, cam.look_at, strict=True))
+    if _norm(fwd) == 0.0:
+        raise UserError("look_at equals position: the camera looks nowhere", path,
+                        "camera.look_at")
+    if _norm(cam.up) == 0.0:
+        raise UserError("zero-length up vector", path, "camera.up")
+    if _norm(_cross(fwd, cam.up)) <= 1e-9 * _norm(fwd) * _norm(cam.up):
+        raise UserError("the camera looks along its up vector (forward and up are parallel)",
+                        path, "camera.up")
+    if cam.shutter[1] < cam.shutter[0]:
+        raise UserError("shutter closes before it opens", path, "camera.shutter")
+    for name, m in scene.materials.items():
+        if isinstance(m, Diffuse) and (m.color is None) == (m.checker is None):
+            raise UserError("a diffuse material takes exactly one of 'color' or 'checker'",
+                            path, f"materials.{name}")
+    for i, o in enumerate(scene.objects):
+        where = f"objects[{i}]"
+        if o.material not in scene.materials:
+            raise UserError(f"unknown material '{o.material}'"
+                            + _suggest(o.material, scene.materials), path,
+                            f"{where}.material")
+        if isinstance(o, Plane) and _norm(o.normal) == 0.0:
+            raise UserError("zero-length normal", path, f"{where}.normal")
+        if isinstance(o, Quad):
+            _check_edges(o.edge_u, o.edge_v, path, where)
+        if isinstance(o, Box):
+            for a in range(3):
+                if not o.min[a] < o.max[a]:
+                    raise UserError(f"min must be below max on every axis (axis {a})", path,
+                                    f"{where}.max")
+        if isinstance(o, Mesh):
+            if (o.file is None) == (o.generator is None):
+                raise UserError("a mesh takes exactly one of 'file' or 'generator'", path,
+                                where)
+            if isinstance(o.scale, tuple) and len(o.scale) != 3:
+                raise UserError("scale is a number or three numbers", path, f"{where}.scale")
+    for i, lt in enumerate(scene.lights):
+        if isinstance(lt, AreaLight):
+            _check_edges(lt.edge_u, lt.edge_v, path, f"lights[{i}]")
+
+
+def _check_edges(u, v, path: Path, where: str) -> None:
+    if _norm(u) == 0.0:
+        raise UserError("zero-length edge", path, f"{where}.edge_u")
+    if _norm(v) == 0.0:
+        raise UserError("zero-length edge", path, f"{where}.edge_v")
+    if _norm(_cross(u, v)) <= 1e-12 * _norm(u) * _norm(v):
+        raise UserError("edge_u and edge_v are parallel (zero area)", path, f"{where}.edge_v")
+
+
+def dimensions_of(scene: SceneModel) -> tuple[str, ...]:
+    """x, y; t if something moves and the shutter is open; lens if aperture > 0; light
+    if there is an area light."""
+    dims = ["x", "y"]
+    moving = any(any(c != 0.0 for c in getattr(o, "velocity", (0.0, 0.0, 0.0)))
+                 for o in scene.objects)
+    if moving and scene.camera.shutter[1] > scene.camera.shutter[0]:
+        dims.append("t")
+    if scene.camera.aperture > 0.0:
+        dims += ["lens_u", "lens_v"]
+    if any(isinstance(lt, AreaLight) for lt in scene.lights):
+        dims += ["light_u", "light_v"]
+    return tuple(dims)
+
+
+# -- flattening ---------------------------------------------------------------------------
+@dataclass
+class FlatScene:
+    """The scene as the flat arrays of :mod:`oracles.analytic._kernels`."""
+
+    camera: np.ndarray
+    spheres: np.ndarray
+    planes: np.ndarray
+    quads: np.ndarray
+    boxes: np.ndarray
+    tris: np.ndarray
+    bvh_b: np.ndarray
+    bvh_i: np.ndarray
+    meshes: np.ndarray
+    mesh_first: np.ndarray
+    materials: np.ndarray
+    point_lights: np.ndarray
+    area_lights: np.ndarray
+    dimensions: tuple[str, ...]
+    files: list[Path] = field(default_factory=list)
+
+    def kernel_args(self) -> tuple:
+        return (self.camera, self.spheres, self.planes, self.quads, self.boxes, self.tris,
+                self.bvh_b, self.bvh_i, self.meshes, self.mesh_first, self.materials,
+                self.point_lights, self.area_lights)
+
+
+def camera_frame(cam: Camera) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Orthonormal forward, right, up of the camera (right = forward x up)."""
+    f = np.subtract(cam.look_at, cam.position, dtype=float)
+    f /= np.linalg.norm(f)
+    r = np.cross(f, np.asarray(cam.up, float))
+    r /= np.linalg.norm(r)
+    u = np.cross(r, f)
+    return f, r, u
+
+
+def camera_array(scene: SceneModel, width: int, height: int, eps: float) -> np.ndarray:
+    cam = scene.camera
+    f, r, u = camera_frame(cam)
+    focus = cam.focus_distance if cam.focus_distance is not None else float(
+        np.linalg.norm(np.subtract(cam.look_at, cam.position)))
+    return np.array([*cam.position, *f, *r, *u, math.tan(math.radians(cam.fov) / 2),
+                     width / height, cam.aperture, focus, cam.shutter[0], cam.shutter[1],
+                     width, height, eps, *scene.background], dtype=np.float64)
+
+
+def _material_row(m) -> list[float]:
+    row = [0.0] * 15
+    if isinstance(m, Diffuse):
+        row[0] = 0
+        if m.checker is not None:
+            row[1:4] = m.checker.colors[0]
+            row[4:7] = m.checker.colors[1]
+            row[7] = m.checker.scale
+        else:
+            row[1:4] = m.color
+    elif isinstance(m, Glossy):
+        row[0] = 1
+        row[1:4] = m.color
+        row[8] = m.exponent
+        row[9:12] = m.diffuse
+    elif isinstance(m, Mirror):
+        row[0] = 2
+        row[1:4] = m.color
+    else:
+        row[0] = 3
+        row[12:15] = m.radiance
+    return row
+
+
+def flatten(scene: SceneModel, path: Path, width: int, height: int,
+            mesh_loader) -> FlatScene:
+    """The flat arrays of ``scene``; ``mesh_loader(obj, index)`` returns a mesh object's
+    world-space triangles (n, 3, 3) and the file that identifies it."""
+    from oracles.analytic import bvh as bvh_mod
+
+    names = list(scene.materials)
+    mats = np.array([_material_row(scene.materials[k]) for k in names],
+                    dtype=np.float64).reshape(-1, 15)
+    mid = {k: i for i, k in enumerate(names)}
+    spheres, planes, quads, boxes = [], [], [], []
+    tri_blocks, tri_mats, mesh_rows, files = [], [], [], []
+    extent = 1.0
+    for i, o in enumerate(scene.objects):
+        m = mid[o.material]
+        if isinstance(o, Sphere):
+            spheres.append([*o.center, o.radius, *o.velocity, m])
+            extent = max(extent, _norm(o.center) + o.radius)
+        elif isinstance(o, Plane):
+            n = np.asarray(o.normal, float)
+            planes.append([*o.point, *(n / np.linalg.norm(n)), m])
+            extent = max(extent, _norm(o.point))
+        elif isinstance(o, Quad):
+            n = np.cross(o.edge_u, o.edge_v)
+            w = n / np.dot(n, n)
+            quads.append([*o.corner, *o.edge_u, *o.edge_v, *o.velocity, m, *w])
+            extent = max(extent, _norm(o.corner) + _norm(o.edge_u) + _norm(o.edge_v))
+        elif isinstance(o, Box):
+            boxes.append([*o.min, *o.max, *o.velocity, m])
+            extent = max(extent, _norm(o.min), _norm(o.max))
+        else:
+            tri, file = mesh_loader(o, i)
+            tri_blocks.append(tri)
+            tri_mats.append(np.full(len(tri), m, dtype=np.float64))
+            mesh_rows.append(list(o.velocity))
+            files.append(file)
+            extent = max(extent, float(np.abs(tri).max()))
+    tris, bvh_b, bvh_i, meshes, mesh_first = bvh_mod.build_scene_bvh(tri_blocks, tri_mats,
+                                                                    mesh_rows)
+    pls = [[*lt.position, *lt.intensity] for lt in scene.lights if isinstance(lt, PointLight)]
+    als = []
+    for lt in scene.lights:
+        if isinstance(lt, AreaLight):
+            n = np.cross(lt.edge_u, lt.edge_v)
+            area = float(np.linalg.norm(n))
+            als.append([*lt.corner, *lt.edge_u, *lt.edge_v, *lt.radiance, *(n / area), area])
+    eps = 1e-7 * extent * 10.0
+
+    def arr(rows, k):
+        return np.array(rows, dtype=np.float64).reshape(-1, k)
+
+    return FlatScene(
+        camera=camera_array(scene, width, height, eps), spheres=arr(spheres, 8),
+        planes=arr(planes, 7), quads=arr(quads, 16), boxes=arr(boxes, 10), tris=tris,
+        bvh_b=bvh_b, bvh_i=bvh_i, meshes=meshes, mesh_first=mesh_first, materials=mats,
+        point_lights=arr(pls, 6), area_lights=arr(als, 16),
+        dimensions=dimensions_of(scene), files=files)
