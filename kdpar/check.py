@@ -90,8 +90,12 @@ class CheckResult:
         """One line: status, config, metric, value, bound, time."""
         status = "PASS" if self.passed else ("ERROR" if self.error else "FAIL")
         head = f"{status:5s} {self.config}"
-        if self.value is not None and self.bound is not None:
-            head += f"  {self.metric} {_fmt(self.value)} {self._relation()} {_fmt(self.bound)}"
+        if self.op == "==" and self.value is not None:
+            head += f"  exact: {'bit-identical' if self.passed else 'differs'}"
+        elif self.value is not None and self.bound is not None:
+            label = "max" if self.op == "<=" else "min"
+            head += (f"  {self.metric} {_fmt(self.value)} {self._relation()} {label} "
+                     f"{_fmt(self.bound)}")
         elif self.value is not None:
             head += f"  {self.metric} {_fmt(self.value)}"
         head += f"  ({self.seconds:.2f} s)"

@@ -1,0 +1,63 @@
+"""Helpers of the ``kdpar check`` tests: config copies in a temporary folder, the CLI."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import logging
+import shutil
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from kdpar.cli import main
+from kdpar.log import logger
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def copy_config(name: str, dest: Path, *, copy_reference: bool = True,
+                **changes: Any) -> Path:
+    """Copy ``configs/<name>`` (and its reference) into ``dest``; ``changes`` are dotted
+    ``key=value`` edits of the raw YAML (``regression__max=0.1`` sets ``regression.max``)."""
+    src = ROOT / "configs" / name
+    raw = yaml.safe_load(src.read_text())
+    ref_src = (src.parent / raw["regression"]["reference"]).resolve()
+    dest.mkdir(parents=True, exist_ok=True)
+    ref_dst = dest / "refs" / ref_src.name
+    if copy_reference:
+        ref_dst.parent.mkdir(exist_ok=True)
+        shutil.copy(ref_src, ref_dst)
+    raw["regression"]["reference"] = f"refs/{ref_src.name}"
+    raw["output"]["dir"] = "out"
+    for key, value in changes.items():
+        node = raw
+        parts = key.split("__")
+        for part in parts[:-1]:
+            node = node.setdefault(part, {})
+        if value is None:
+            node.pop(parts[-1], None)
+        else:
+            node[parts[-1]] = value
+    path = dest / Path(name).name
+    path.write_text(yaml.safe_dump(raw, sort_keys=False))
+    return path
+
+
+def run_main(*args: str) -> tuple[int, str, str]:
+    """``kdpar ARGS...`` through :func:`kdpar.cli.main`: (exit status, stdout, stderr)."""
+    out, err = io.StringIO(), io.StringIO()
+    handlers = list(logger.handlers)
+    code = None
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            main(list(args))
+        except SystemExit as exc:
+            code = exc.code if isinstance(exc.code, int) else 1
+        finally:
+            for h in list(logger.handlers):
+                if h not in handlers:
+                    logger.removeHandler(h)
+            logger.setLevel(logging.WARNING)
+    return code, out.getvalue(), err.getvalue()
