@@ -9,6 +9,8 @@ from __future__ import annotations
 import json
 import logging
 import os
+import shlex
+import shutil
 import sys
 import traceback
 from pathlib import Path
@@ -61,9 +63,15 @@ SET_HELP = "Override a config value: dotted KEY=VALUE (VALUE is YAML). Repeatabl
 @click.option("--quiet", is_flag=True, help="No progress bar, summary or warnings.")
 @click.option("--reference", type=click.Path(dir_okay=False),
               help="Reference image: error metrics go into stats.json.")
+@click.option("--resume", is_flag=True,
+              help="Reuse the finished tasks in OUTPUT/checkpoint (same config hash only).")
 def render(config: str, out: str | None, sets: tuple[str, ...], seed: int | None, force: bool,
-           quiet: bool, reference: str | None) -> None:
-    """Render CONFIG: writes image.exr, image.png and stats.json."""
+           quiet: bool, reference: str | None, resume: bool) -> None:
+    """Render CONFIG: writes image.exr, image.png and stats.json.
+
+    Finished tasks are checkpointed in OUTPUT/checkpoint while the render runs (removed
+    when it succeeds); after a crash or Ctrl-C, --resume re-runs only the unfinished ones.
+    """
     from kdpar.config import config_hash
     from kdpar.progress import ProgressBar
     from kdpar.render import check_output_dir, load_reference, write_outputs
@@ -75,12 +83,24 @@ def render(config: str, out: str | None, sets: tuple[str, ...], seed: int | None
     check_output_dir(out_dir, config_hash(cfg), force)
     ref = load_reference(Path(reference), cfg) if reference else None
     bar = ProgressBar(enabled=None if not quiet else False)
+    ckpt_dir = out_dir / "checkpoint"
     try:
-        result = do_render(cfg, progress=bar.update, reference=ref,
-                           reference_name=str(Path(reference).resolve()) if reference else None)
-    finally:
-        bar.close()
+        try:
+            result = do_render(cfg, progress=bar.update, reference=ref, reference_name=str(
+                Path(reference).resolve()) if reference else None, checkpoint=ckpt_dir,
+                resume=resume)
+        finally:
+            bar.close()
+    except KeyboardInterrupt:
+        saved = len(list(ckpt_dir.glob("task_*.json")))
+        again = ["kdpar", "render", config, "-o", str(out_dir),
+                 *[a for s in sets for a in ("--set", s)],
+                 *(["--seed", str(seed)] if seed is not None else []), "--resume"]
+        click.echo(f"kdpar: interrupted; {saved} finished task(s) kept in {ckpt_dir}; resume "
+                   f"with: {shlex.join(again)}", err=True)
+        sys.exit(130)
     write_outputs(result, out_dir, cfg.output.exposure)
+    shutil.rmtree(ckpt_dir, ignore_errors=True)
     s = result.stats
     bad = sum(s["sanitized"].values())
     if bad:

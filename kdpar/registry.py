@@ -13,6 +13,7 @@ from __future__ import annotations
 import difflib
 import importlib
 import importlib.util
+import os
 from collections.abc import Callable
 from dataclasses import dataclass
 from importlib.metadata import entry_points
@@ -57,6 +58,22 @@ _BUILTIN: dict[str, dict[str, str]] = {
 
 _ENTRY_POINT_GROUPS = {"oracle": "kdpar.oracles"}
 _cache: dict[tuple[str, str], Plugin] = {}
+PLUGINS_ENV = "KDPAR_PLUGINS"
+_env_loaded: set[str] = set()
+
+
+def load_env_plugins() -> None:
+    """Import the modules named in ``$KDPAR_PLUGINS`` (comma-separated), once each.
+
+    Each such module calls :func:`register` on import. Worker processes inherit the
+    variable, so a plugin registered this way exists in every process of a render
+    (the test oracles of ``tests/support`` use it).
+    """
+    for module in os.environ.get(PLUGINS_ENV, "").split(","):
+        module = module.strip()
+        if module and module not in _env_loaded:
+            _env_loaded.add(module)
+            importlib.import_module(module)
 
 
 def _import(target: str) -> Plugin:
@@ -66,6 +83,7 @@ def _import(target: str) -> Plugin:
 
 def _available(kind: str) -> dict[str, str]:
     """Names of the plugins of ``kind`` whose modules exist, mapped to their targets."""
+    load_env_plugins()
     names: dict[str, str] = {}
     for name, target in _BUILTIN[kind].items():
         spec = importlib.util.find_spec(target.partition(":")[0])
@@ -86,6 +104,7 @@ def names(kind: str) -> list[str]:
 def get(kind: str, name: str) -> Plugin:
     """The plugin ``name`` of ``kind``; raises ``KeyError`` with a suggestion if unknown."""
     key = (kind, name)
+    load_env_plugins()
     if key in _cache:
         return _cache[key]
     available = _available(kind)

@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from kdpar import __version__, registry, sanitize, worker
+from kdpar.checkpoint import Checkpoint
 from kdpar.config import Config, config_hash
 from kdpar.errors import UserError
 from kdpar.film import Film, combine
@@ -58,35 +59,73 @@ def check_output_dir(out: Path, chash: str, force: bool) -> None:
 
 
 def render(config: Config, *, progress: ProgressFn | None = None,
-           reference: np.ndarray | None = None, reference_name: str | None = None) -> RenderResult:
-    """Render ``config`` and return the image, AOVs and stats (writes nothing)."""
+           reference: np.ndarray | None = None, reference_name: str | None = None,
+           checkpoint: Path | None = None, resume: bool = False) -> RenderResult:
+    """Render ``config`` and return the image, AOVs and stats.
+
+    Writes nothing unless ``checkpoint`` names a folder: then the plan and every finished
+    task are saved there as they complete (:mod:`kdpar.checkpoint`), and with ``resume``
+    the saved ones are reused, so only unfinished tasks run (same image, bit for bit).
+    """
     t_start = time.perf_counter()
     chash = config_hash(config)
+    ckpt = Checkpoint(checkpoint, chash) if checkpoint is not None else None
+    if ckpt is not None:
+        ckpt.start(resume)
     oracle = worker.build_oracle(config)
     try:
         dims = tuple(oracle.dimensions)
         sampler = worker.build_sampler(config)
-        t0 = time.perf_counter()
-        plan = sampler.plan(config, oracle)
-        t_plan = time.perf_counter() - t0
+        saved = ckpt.load_plan() if ckpt is not None and resume else None
+        if saved is not None:
+            plan, t_plan = saved
+        else:
+            t0 = time.perf_counter()
+            plan = sampler.plan(config, oracle)
+            t_plan = time.perf_counter() - t0
+            if ckpt is not None:
+                ckpt.save_plan(plan, t_plan)
         exact = oracle.exact_image(config.image.width, config.image.height) \
             if reference is None and isinstance(oracle, ExactOracle) else None
     finally:
         oracle.close()
     n_tasks = len(plan.tasks)
-    executor = registry.get("executor", config.executor.type).factory(config)
     results = []
-    done = 0
+    if ckpt is not None and resume:
+        results = list(ckpt.load_results({t.id for t in plan.tasks}).values())
+    resumed = len(results)
+    finished = {r.id for r in results}
+    todo = [t for t in plan.tasks if t.id not in finished]
+    executor = registry.get("executor", config.executor.type).factory(config)
+    done = sum(r.samples for r in results)
+    running: dict[int, int] = {}  # task id -> points evaluated so far (executor reports)
+    sizes = {t.id: t.samples for t in todo}
+
+    def show() -> None:
+        if progress is not None:
+            partial = sum(min(n, sizes[i]) for i, n in running.items())
+            progress(done + partial, config.total_samples, len(results), n_tasks)
+
+    def on_progress(task_id: int, points: int) -> None:
+        running[task_id] = points
+        show()
+
+    if hasattr(executor, "on_progress"):
+        executor.on_progress = on_progress
+    show()
     t0 = time.perf_counter()
     try:
-        for res in executor.map(worker.run_task, config, plan.tasks):
+        for res in executor.map(worker.run_task, config, todo):
+            if ckpt is not None:
+                ckpt.save_result(res)
             results.append(res)
+            running.pop(res.id, None)
             done += res.samples
-            if progress is not None:
-                progress(done, config.total_samples, len(results), n_tasks)
+            show()
     finally:
         executor.close()
     t_tasks = time.perf_counter() - t0
+    worker_rss = dict(getattr(executor, "worker_peak_rss_mb", {}) or {})
     t0 = time.perf_counter()
     film = combine(config.image.width, config.image.height, results)
     image = film.image()
@@ -121,12 +160,25 @@ def render(config: Config, *, progress: ProgressFn | None = None,
         "wall_s": time.perf_counter() - t_start,
         "stages_s": {"plan": t_plan, "tasks": t_tasks, "combine": t_combine,
                      "task_cpu": sum(r.seconds for r in results)},
-        "peak_rss_mb": self_peak_rss_mb() + children_peak_rss_mb(),
+        **_memory_stats(worker_rss),
+        "resumed_tasks": resumed,
+        "retried_tasks": int(getattr(executor, "retried", 0)),
         "reference": reference_name,
         "metrics": _finite(metrics),
         "sampler_stats": sampler.combine_stats(results, plan),
     }
     return RenderResult(image, aovs, stats, film)
+
+
+def _memory_stats(worker_rss: dict[Any, float]) -> dict[str, float]:
+    """Peak RSS of the process tree (this process plus each worker's own peak) and of the
+    largest worker; a serial render is its own worker."""
+    own = self_peak_rss_mb()
+    if not worker_rss:
+        children = children_peak_rss_mb()
+        return {"peak_rss_mb": own + children, "peak_rss_worker_mb": max(own, children)}
+    return {"peak_rss_mb": own + sum(worker_rss.values()),
+            "peak_rss_worker_mb": max(worker_rss.values())}
 
 
 def _finite(metrics: dict[str, float] | None) -> dict[str, float | None] | None:

@@ -23,7 +23,7 @@ from kdpar.errors import UserError
 from kdpar.log import logger
 
 PLUGIN_BLOCKS = ("oracle", "sampler", "executor")
-DEFAULT_EXECUTOR = {"type": "serial"}
+DEFAULT_EXECUTOR = {"type": "process"}  # a pool of the machine's cores
 
 
 def read_yaml(path: Path) -> Any:

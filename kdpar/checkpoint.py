@@ -1,0 +1,185 @@
+"""The checkpoint of a render: its plan and every finished task, so a render can resume.
+
+Layout of ``OUTDIR/checkpoint/``::
+
+    manifest.json          {"format": 1, "config_hash": ..., "kdpar_version": ...}
+    plan.npz, plan.json    the plan (its tasks, evaluations, stats) and its wall time
+    task_000007.npz/.json  one finished task's TaskResult
+
+Every file is written atomically (temporary file, then rename), the ``.npz`` before its
+``.json``; the ``.json`` holds the config hash and the sha256 of its ``.npz``, so it is the
+commit record: a task counts as finished only when both files exist and agree. A render
+killed at any instant therefore leaves only whole tasks behind.
+
+Values are stored exactly: arrays in the ``.npz`` (their dtype kept), everything else in
+JSON (Python floats round-trip exactly through ``repr``); numpy scalars, tuples and dicts
+with non-string keys are tagged so they come back as the same types. A checkpoint written
+by a render whose config hash differs is refused (:class:`~kdpar.errors.UserError`): the
+hash covers everything that determines the image, and nothing else, so the executor and
+the worker count may change between an interrupted run and its resume.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import shutil
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from kdpar import __version__
+from kdpar.errors import UserError
+from kdpar.io.atomic import atomic_path, write_text
+from kdpar.log import logger
+from kdpar.samplers.base import Plan, Task, TaskResult
+
+FORMAT = 1
+
+
+def encode(value: Any, arrays: dict[str, np.ndarray]) -> Any:
+    """``value`` as JSON data; its arrays (and numpy scalars) go into ``arrays``."""
+    if isinstance(value, np.ndarray | np.generic):
+        if np.asarray(value).dtype.hasobject:
+            raise TypeError("object arrays cannot be checkpointed")
+        key = f"a{len(arrays)}"
+        arrays[key] = np.asarray(value)
+        return {"__array__": key, "scalar": isinstance(value, np.generic)}
+    if isinstance(value, bool | int | float | str) or value is None:
+        return value
+    if isinstance(value, tuple):
+        return {"__tuple__": [encode(v, arrays) for v in value]}
+    if isinstance(value, list):
+        return [encode(v, arrays) for v in value]
+    if isinstance(value, dict):
+        if all(isinstance(k, str) and not k.startswith("__") for k in value):
+            return {k: encode(v, arrays) for k, v in value.items()}
+        return {"__items__": [[encode(k, arrays), encode(v, arrays)] for k, v in value.items()]}
+    raise TypeError(f"cannot checkpoint a value of type {type(value).__name__}")
+
+
+def decode(data: Any, arrays: Any) -> Any:
+    """The inverse of :func:`encode`."""
+    if isinstance(data, list):
+        return [decode(v, arrays) for v in data]
+    if not isinstance(data, dict):
+        return data
+    if "__array__" in data:
+        arr = arrays[data["__array__"]]
+        return arr[()] if data["scalar"] else arr
+    if "__tuple__" in data:
+        return tuple(decode(v, arrays) for v in data["__tuple__"])
+    if "__items__" in data:
+        return {_hashable(decode(k, arrays)): decode(v, arrays) for k, v in data["__items__"]}
+    return {k: decode(v, arrays) for k, v in data.items()}
+
+
+def _hashable(key: Any) -> Any:
+    return key.item() if isinstance(key, np.generic) else key
+
+
+def _result_fields(r: TaskResult) -> dict[str, Any]:
+    return {"id": r.id, "window": tuple(r.window), "channels": r.channels, "samples": r.samples,
+            "evaluations": r.evaluations, "seconds": r.seconds, "stats": r.stats,
+            "sanitized": r.sanitized, "max_channels": tuple(r.max_channels)}
+
+
+def _plan_fields(p: Plan) -> dict[str, Any]:
+    return {"tasks": [{"id": t.id, "samples": t.samples, "data": t.data} for t in p.tasks],
+            "evaluations": p.evaluations, "stats": p.stats, "sanitized": p.sanitized}
+
+
+class Checkpoint:
+    """The checkpoint folder of one render (``config_hash`` identifies the render)."""
+
+    def __init__(self, folder: Path, config_hash: str):
+        self.folder = Path(folder)
+        self.config_hash = config_hash
+
+    # -- opening -------------------------------------------------------------------------
+    def start(self, resume: bool) -> None:
+        """Open the folder: keep and check it when resuming, else start it empty."""
+        manifest = self.folder / "manifest.json"
+        if resume and manifest.exists():
+            try:
+                old = json.loads(manifest.read_text())
+            except (OSError, ValueError) as exc:
+                raise UserError(f"unreadable checkpoint manifest ({exc}); render without "
+                                "--resume to start over", manifest) from None
+            if old.get("config_hash") != self.config_hash:
+                raise UserError(
+                    f"the checkpoint belongs to another render (config hash "
+                    f"{str(old.get('config_hash'))[:12]}, this config's is "
+                    f"{self.config_hash[:12]}): only the executor may change between a run "
+                    "and its resume; render without --resume to start over", manifest)
+            return
+        if resume:
+            logger.warning("--resume: no checkpoint in %s, rendering from the start",
+                           self.folder)
+        self.clear()
+        self.folder.mkdir(parents=True, exist_ok=True)
+        write_text(manifest, json.dumps({"format": FORMAT, "config_hash": self.config_hash,
+                                         "kdpar_version": __version__}, indent=2) + "\n")
+
+    def clear(self) -> None:
+        """Remove the checkpoint."""
+        if self.folder.exists():
+            shutil.rmtree(self.folder)
+
+    # -- records -------------------------------------------------------------------------
+    def _write(self, stem: str, fields: dict[str, Any], extra: dict[str, Any]) -> None:
+        arrays: dict[str, np.ndarray] = {}
+        meta = encode(fields, arrays)
+        buf = io.BytesIO()
+        np.savez(buf, **arrays)
+        blob = buf.getvalue()
+        with atomic_path(self.folder / f"{stem}.npz", ".npz") as tmp:
+            tmp.write_bytes(blob)
+        record = {"config_hash": self.config_hash, "npz_sha256": hashlib.sha256(blob).hexdigest(),
+                  **extra, "fields": meta}
+        write_text(self.folder / f"{stem}.json", json.dumps(record) + "\n")
+
+    def _read(self, stem: str) -> tuple[dict[str, Any], dict[str, Any]] | None:
+        js, npz = self.folder / f"{stem}.json", self.folder / f"{stem}.npz"
+        try:
+            record = json.loads(js.read_text())
+            blob = npz.read_bytes()
+        except (OSError, ValueError):
+            return None
+        if record.get("config_hash") != self.config_hash or \
+                hashlib.sha256(blob).hexdigest() != record.get("npz_sha256"):
+            logger.warning("ignoring inconsistent checkpoint record %s", js)
+            return None
+        with np.load(io.BytesIO(blob), allow_pickle=False) as arrays:
+            fields = decode(record["fields"], {k: arrays[k] for k in arrays.files})
+        return fields, record
+
+    def save_plan(self, plan: Plan, seconds: float) -> None:
+        self._write("plan", _plan_fields(plan), {"seconds": seconds})
+
+    def load_plan(self) -> tuple[Plan, float] | None:
+        """The saved plan and the seconds it took, or None."""
+        got = self._read("plan")
+        if got is None:
+            return None
+        f, record = got
+        tasks = [Task(id=t["id"], samples=t["samples"], data=t["data"]) for t in f["tasks"]]
+        return Plan(tasks=tasks, evaluations=f["evaluations"], stats=f["stats"],
+                    sanitized=f["sanitized"]), float(record["seconds"])
+
+    def save_result(self, result: TaskResult) -> None:
+        self._write(f"task_{result.id:06d}", _result_fields(result), {"task": result.id})
+
+    def load_results(self, task_ids: set[int]) -> dict[int, TaskResult]:
+        """The finished results among ``task_ids``, by id."""
+        out: dict[int, TaskResult] = {}
+        for js in sorted(self.folder.glob("task_*.json")):
+            got = self._read(js.stem)
+            if got is None:
+                continue
+            f, _ = got
+            if f["id"] in task_ids:
+                out[f["id"]] = TaskResult(**f)
+        return out

@@ -1,0 +1,242 @@
+"""``executor: {type: process}``: a pool of worker processes on this machine (the default).
+
+=============  ============  ======================================================
+parameter      default       meaning
+=============  ============  ======================================================
+``workers``    CPU count     worker processes (at most one per task is started)
+``retries``    2             retries of a task whose oracle raised or whose worker died,
+                             after which the render fails naming the task and batch
+=============  ============  ======================================================
+
+Workers are started with ``spawn`` (no inherited state, safe with numba and threads) and
+with ``NUMBA_NUM_THREADS=1`` in their environment, so processes, not threads, share the
+cores. Each worker builds its oracle once (:mod:`kdpar.worker` caches it) and runs one task
+at a time: the parent hands a task to an idle worker over a pipe, so it always knows which
+task a worker holds. When a worker dies (its pipe closes or its process sentinel fires) its
+task goes back to the queue and a new worker replaces it; an oracle exception comes back as
+a :class:`~kdpar.executors.faults.Failure` and is retried the same way. Both count against
+``retries`` per task. Workers ignore SIGINT: on Ctrl-C the parent stops them.
+
+Besides the :class:`~kdpar.executors.base.Executor` protocol, the pool offers
+``on_progress(task_id, points_evaluated)`` (set by the render; called a few times per
+second per running task), ``worker_peak_rss_mb`` (pid -> the worker's peak RSS, MiB,
+reported with each result) and ``retried`` (failed attempts that were retried).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import multiprocessing as mp
+import os
+import signal
+from collections import deque
+from collections.abc import Callable, Iterator, Sequence
+from multiprocessing.connection import wait
+from typing import Any, Literal
+
+from pydantic import Field
+
+from kdpar.config import Config, PluginParams
+from kdpar.executors import faults
+from kdpar.executors.base import TaskFn
+from kdpar.log import logger
+from kdpar.registry import Plugin
+from kdpar.samplers.base import Task, TaskResult
+
+JOIN_TIMEOUT_S = 5.0
+
+
+class ProcessParams(PluginParams):
+    type: Literal["process"] = "process"
+    workers: int = Field(default_factory=lambda: os.cpu_count() or 1, ge=1, le=1024,
+                         description="worker processes (default: the machine's cores)")
+    retries: int = Field(default=2, ge=0, le=100,
+                         description="retries of a failed task before the render fails")
+
+
+def _worker_main(conn) -> None:
+    """A worker's loop: receive ``(fn, config, task)``, send back the outcome."""
+    faults.single_threaded_numba()
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    while True:
+        try:
+            msg = conn.recv()
+        except (EOFError, OSError):
+            return
+        if msg is None:
+            return
+        fn, config, task = msg
+
+        def report(points: int, task_id: int = task.id) -> None:
+            conn.send(("progress", task_id, points, 0.0))
+
+        out = faults.run_guarded(fn, config, task, report)
+        kind = "failed" if isinstance(out, faults.Failure) else "done"
+        try:
+            conn.send((kind, task.id, out, faults.peak_rss_mb()))
+        except (BrokenPipeError, OSError):
+            return
+
+
+@contextlib.contextmanager
+def _child_environment() -> Iterator[None]:
+    """``NUMBA_NUM_THREADS=1`` in the environment a child is spawned with."""
+    old = os.environ.get("NUMBA_NUM_THREADS")
+    os.environ["NUMBA_NUM_THREADS"] = "1"
+    try:
+        yield
+    finally:
+        if old is None:
+            del os.environ["NUMBA_NUM_THREADS"]
+        else:
+            os.environ["NUMBA_NUM_THREADS"] = old
+
+
+class _Worker:
+    def __init__(self, ctx: Any):
+        self.conn, child = ctx.Pipe(duplex=True)
+        self.proc = ctx.Process(target=_worker_main, args=(child,), daemon=True,
+                                name="kdpar-worker")
+        with _child_environment():
+            self.proc.start()
+        child.close()
+        self.task: Task | None = None
+
+    def stop(self, graceful: bool) -> None:
+        if graceful and self.proc.is_alive():
+            with contextlib.suppress(OSError):
+                self.conn.send(None)
+            self.proc.join(JOIN_TIMEOUT_S)
+        if self.proc.is_alive():
+            self.proc.terminate()
+            self.proc.join(JOIN_TIMEOUT_S)
+        if self.proc.is_alive():
+            self.proc.kill()
+            self.proc.join()
+        self.conn.close()
+
+
+class ProcessExecutor:
+    """A spawn-safe pool that knows which task each worker holds (see the module doc)."""
+
+    def __init__(self, workers: int, retries: int = 2):
+        self.workers = workers
+        self.retries = retries
+        self._ctx = mp.get_context("spawn")
+        self._pool: list[_Worker] = []
+        self.on_progress: Callable[[int, int], None] | None = None
+        self.worker_peak_rss_mb: dict[int, float] = {}
+        self.retried = 0
+
+    def map(self, fn: TaskFn, config: Config, tasks: Sequence[Task]) -> Iterator[TaskResult]:
+        queue = deque(tasks)
+        budget = faults.RetryBudget(self.retries)
+        busy: list[_Worker] = []
+        ok = False
+        try:
+            while queue or busy:
+                self._dispatch(fn, config, queue, busy)
+                done: list[TaskResult] = []
+                watched: dict[Any, _Worker] = {}
+                for w in busy:
+                    watched[w.conn] = w
+                    watched[w.proc.sentinel] = w
+                for obj in wait(list(watched)):
+                    w = watched[obj]
+                    if w.task is None:
+                        continue
+                    self._collect(w, budget, queue, busy, done)
+                yield from done
+            ok = True
+        finally:
+            self.retried += budget.total
+            if not ok:
+                self._shutdown(graceful=False)
+
+    def _dispatch(self, fn: TaskFn, config: Config, queue: deque, busy: list) -> None:
+        idle = [w for w in self._pool if w.task is None]
+        while queue and (idle or len(self._pool) < self.workers):
+            w = idle.pop() if idle else self._spawn()
+            task = queue.popleft()
+            try:
+                w.conn.send((fn, config, task))
+            except (BrokenPipeError, OSError):
+                queue.appendleft(task)  # the worker died before taking it: not the task's fault
+                self._discard(w)
+                continue
+            w.task = task
+            busy.append(w)
+
+    def _collect(self, w: _Worker, budget: faults.RetryBudget, queue: deque, busy: list,
+                 done: list) -> None:
+        """Read everything ``w`` sent; handle its death if its process ended."""
+        dead = False
+        while True:
+            try:
+                if not w.conn.poll():
+                    break
+                kind, task_id, payload, rss = w.conn.recv()
+            except (EOFError, OSError):
+                dead = True
+                break
+            if kind == "progress":
+                if self.on_progress is not None:
+                    self.on_progress(task_id, payload)
+                continue
+            self.worker_peak_rss_mb[w.proc.pid] = rss
+            task = w.task
+            w.task = None
+            busy.remove(w)
+            if kind == "done":
+                done.append(payload)
+            else:
+                if self.on_progress is not None:
+                    self.on_progress(task_id, 0)
+                budget.failed(task_id, payload.describe())
+                queue.appendleft(task)
+            return
+        if not dead and w.proc.is_alive():
+            return  # only progress messages this round
+        w.proc.join(JOIN_TIMEOUT_S)
+        task = w.task
+        w.task = None
+        busy.remove(w)
+        code = w.proc.exitcode
+        self._discard(w)
+        if self.on_progress is not None:
+            self.on_progress(task.id, 0)
+        how = f"signal {-code}" if code is not None and code < 0 else f"exit code {code}"
+        budget.failed(task.id, f"its worker process (pid {w.proc.pid}) died ({how})")
+        queue.appendleft(task)
+
+    def _spawn(self) -> _Worker:
+        w = _Worker(self._ctx)
+        self._pool.append(w)
+        return w
+
+    def _discard(self, w: _Worker) -> None:
+        self._pool.remove(w)
+        w.stop(graceful=False)
+
+    def _shutdown(self, graceful: bool) -> None:
+        pool, self._pool = self._pool, []
+        for w in pool:
+            if not graceful:
+                with contextlib.suppress(OSError):
+                    w.proc.terminate()
+        for w in pool:
+            try:
+                w.stop(graceful)
+            except Exception as exc:  # a worker that will not stop must not hide the result
+                logger.warning("could not stop worker %s: %s", w.proc.pid, exc)
+
+    def close(self) -> None:
+        self._shutdown(graceful=True)
+
+
+def _build(config: Config) -> ProcessExecutor:
+    p = config.executor
+    return ProcessExecutor(p.workers, p.retries)
+
+
+PLUGIN = Plugin("process", ProcessParams, _build)

@@ -1,0 +1,1 @@
+"""Importable test support modules (plugins that worker processes must find too)."""

@@ -1,0 +1,91 @@
+"""``oracle: {type: faulty, ...}``: the closed-form ``function`` oracle, misbehaving on demand.
+
+Registered on import (``registry.register``); a render finds it in every process, workers
+included, when ``KDPAR_PLUGINS=tests.support.faulty_oracle`` is in the environment and the
+repository root is importable (pytest puts it on ``sys.path``; subprocesses get
+``PYTHONPATH``). Its parameters are the ``function`` oracle's, so its image is the same.
+
+What goes wrong comes from the environment variable ``KDPAR_TEST_FAULT`` (JSON), not from
+the config, so a faulty run has the same config hash as a clean one and can be resumed:
+
+===========  =======================================================================
+key          meaning
+===========  =======================================================================
+``mode``     ``raise`` (ValueError with ``message``), ``kill`` (SIGKILL this process),
+             ``sleep`` (``seconds`` per batch)
+``row``      only batches holding a point of this pixel row (default: every batch)
+``once``     a file path: fault only if it does not exist, and create it (one fault per
+             render, whichever process hits it first)
+===========  =======================================================================
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import time
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+
+from kdpar import registry
+from kdpar.config import Config
+from kdpar.oracle import OracleResult
+from kdpar.registry import Plugin
+from oracles.functions import FunctionOracle, FunctionParams
+
+FAULT_ENV = "KDPAR_TEST_FAULT"
+
+
+class FaultyParams(FunctionParams):
+    type: Literal["faulty"] = "faulty"  # type: ignore[assignment]
+
+
+class FaultyOracle(FunctionOracle):
+    def __init__(self, params: FaultyParams, width: int, height: int):
+        super().__init__(params, width, height)
+        self.height = height
+        self.fault = json.loads(os.environ.get(FAULT_ENV) or "{}")
+
+    def _triggered(self, points: np.ndarray) -> bool:
+        f = self.fault
+        if not f.get("mode"):
+            return False
+        row = f.get("row")
+        if row is not None and not np.any(np.floor(points[:, 1] * self.height) == row):
+            return False
+        once = f.get("once")
+        if once:
+            try:
+                fd = os.open(once, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+            except FileExistsError:
+                return False
+            os.close(fd)
+        return True
+
+    def evaluate(self, points: np.ndarray, want_aux: bool = False) -> OracleResult:
+        if self._triggered(points):
+            mode = self.fault["mode"]
+            if mode == "raise":
+                raise ValueError(self.fault.get("message", "the faulty oracle failed"))
+            if mode == "kill":
+                os.kill(os.getpid(), signal.SIGKILL)
+            if mode == "sleep":
+                time.sleep(float(self.fault.get("seconds", 0.1)))
+        return super().evaluate(points, want_aux)
+
+
+def _build(config: Config) -> FaultyOracle:
+    return FaultyOracle(config.oracle, config.image.width, config.image.height)
+
+
+PLUGIN = Plugin("faulty", FaultyParams, _build)
+registry.register("oracle", PLUGIN)
+
+
+def fault_env(**fault) -> dict[str, str]:
+    """Environment entries that make the faulty oracle misbehave as ``fault`` says."""
+    return {FAULT_ENV: json.dumps(fault), registry.PLUGINS_ENV: "tests.support.faulty_oracle",
+            "PYTHONPATH": str(Path(__file__).resolve().parents[2])}

@@ -1,0 +1,42 @@
+"""Bit-identical pixel buffers across the serial executor and process pools of 1 and 2."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from kdpar.config.load import validate_config
+from tests.support.render_util import assert_bit_identical, make_config, raw_config, render_to
+
+
+@pytest.mark.parametrize("sampler", ["sobol", pytest.param("random", marks=pytest.mark.slow),
+                                     pytest.param("stratified", marks=pytest.mark.slow)])
+def test_process_pool_is_bit_identical_to_serial(tmp_path, sampler):
+    ref_buf, ref_exr, ref_stats = render_to(make_config(tmp_path / "s", sampler=sampler),
+                                            tmp_path / "s")
+    assert ref_stats["tasks"] == 4
+    assert ref_stats["executor"] == "serial"
+    workers = (1, 2) if sampler == "sobol" else (2,)
+    for n in workers:
+        out = tmp_path / f"p{n}"
+        cfg = make_config(out, sampler=sampler, executor={"type": "process", "workers": n})
+        buf, exr, stats = render_to(cfg, out)
+        assert_bit_identical(buf, ref_buf)
+        assert_bit_identical(exr, ref_exr)
+        assert stats["samples"] == ref_stats["samples"] == 64 * 64 * 256
+        assert stats["config_hash"] == ref_stats["config_hash"]
+        assert stats["retried_tasks"] == 0
+        assert stats["peak_rss_worker_mb"] > 0
+        assert stats["peak_rss_mb"] > stats["peak_rss_worker_mb"]
+    # not trivially equal: a real image close to the exact one
+    assert ref_stats["metrics"]["mse"] < 1e-3
+    assert np.ptp(ref_exr) > 0.5
+
+
+def test_process_is_the_default_executor(tmp_path):
+    raw = raw_config(tmp_path)
+    del raw["executor"]
+    cfg = validate_config(raw)
+    assert cfg.executor.type == "process"
+    assert cfg.executor.workers >= 1
+    assert validate_config(raw_config(tmp_path)).executor.type == "serial"
