@@ -33,8 +33,8 @@ Radiometric conventions (what a sample returns: radiance along the camera ray):
   ``radiance``, no reflection;
 * lighting is direct only: point and area lights with shadow rays (emissive surfaces and
   the background are seen, directly or in mirrors, but light nothing); area lights are
-  not geometry (invisible to camera rays, not occluders: put an emissive quad just in
-  front of one to show the lamp); surfaces are two-sided (shaded on the side facing the
+  not geometry (invisible to camera rays, not occluders: put an emissive quad just
+  behind one to show the lamp); surfaces are two-sided (shaded on the side facing the
   ray).
 
 Auxiliary outputs (only when asked): depth = distance from the camera ray's origin (the

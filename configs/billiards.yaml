@@ -1,0 +1,9 @@
+# billiards at the paper's resolution and spp (scale it down with --set image.width=...).
+scene: ../scenes/billiards.yaml
+oracle: {type: analytic}
+image: {width: 1024, height: 1024}
+samples: {spp: 4}
+sampler: {type: sobol}
+executor: {type: serial}
+output: {dir: ../out/billiards}
+seed: 0
