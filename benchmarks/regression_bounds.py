@@ -26,6 +26,7 @@ from kdpar import registry, sanitize
 from kdpar.check import load_target, read_reference
 from kdpar.metrics import all_metrics
 from kdpar.render import render
+from kdpar.worker import build_oracle
 
 ROOT = Path(__file__).resolve().parents[1]
 MARGIN = 1.5
@@ -46,20 +47,28 @@ def metric_of(cfg, ref: np.ndarray, metric: str) -> float:
     return all_metrics(render(cfg).image, ref)[metric]
 
 
-def mirrored(cfg, ref, metric) -> float:
-    """The metric with every sample's x mirrored before the oracle sees it (x -> 1 - x)."""
+def broken(cfg, ref, metric, change) -> float:
+    """The metric when ``change(points)`` edits every batch before the oracle sees it."""
     original = sanitize.evaluate
 
-    def flipped(oracle, points, **kw):
+    def wrapped(oracle, points, **kw):
         points = np.array(points, copy=True)
-        points[:, 0] = 1.0 - points[:, 0]
+        change(points)
         return original(oracle, points, **kw)
 
-    sanitize.evaluate = flipped
+    sanitize.evaluate = wrapped
     try:
         return metric_of(cfg, ref, metric)
     finally:
         sanitize.evaluate = original
+
+
+def mirror_x(points: np.ndarray) -> None:
+    points[:, 0] = 1.0 - points[:, 0]
+
+
+def lose_dimensions(points: np.ndarray) -> None:
+    points[:, 2:] = 0.5
 
 
 def measure(path: Path, seeds: int) -> dict:
@@ -80,7 +89,12 @@ def measure(path: Path, seeds: int) -> dict:
         if name == cfg.sampler.type:
             base = cfg
         else:
-            base = cfg.replace(sampler=registry.get("sampler", name).params(type=name))
+            try:
+                params = registry.get("sampler", name).params(type=name)
+            except (KeyError, ImportError, AttributeError) as exc:  # not (yet) usable
+                print(f"  skipping sampler {name}: {exc}", file=sys.stderr)
+                continue
+            base = cfg.replace(sampler=params)
         vals = [metric_of(base.replace(seed=s), ref, metric) for s in range(seeds)]
         per_sampler[name] = vals
     own = per_sampler[cfg.sampler.type]
@@ -95,7 +109,9 @@ def measure(path: Path, seeds: int) -> dict:
     half = max(1, cfg.samples.spp // 2)
     row["half_spp"] = metric_of(cfg.replace(samples=cfg.samples.model_copy(
         update={"spp": half})), ref, metric) if half != cfg.samples.spp else float("nan")
-    row["mirrored"] = mirrored(cfg, ref, metric)
+    row["mirrored"] = broken(cfg, ref, metric, mirror_x)
+    dims = len(build_oracle(cfg).dimensions)
+    row["lost_dims"] = broken(cfg, ref, metric, lose_dimensions) if dims > 2 else float("nan")
     return row
 
 
@@ -120,7 +136,7 @@ def main(argv: list[str] | None = None) -> int:
         rows.append(row)
         print(f"{row['config']}: own max {fmt(max(row['own']))} suggested "
               f"{fmt(row['suggested'])} bound {row['bound']} half-spp {fmt(row['half_spp'])} "
-              f"mirrored {fmt(row['mirrored'])}", flush=True)
+              f"mirrored {fmt(row['mirrored'])} lost-dims {fmt(row['lost_dims'])}", flush=True)
     lines = [
         "# Regression bounds: measured spread",
         "",
@@ -130,11 +146,12 @@ def main(argv: list[str] | None = None) -> int:
         f"0..{args.seeds - 1} (min / median / max); the other samplers: median / max over "
         f"the same seeds at the same spp; *suggested*: {MARGIN} x the worst seed (psnr: "
         f"worst seed - {PSNR_MARGIN_DB} dB), two significant digits; *bound*: the one in the "
-        "config; *half spp* and *mirrored x*: two deliberate regressions (seed 0).",
+        "config; *half spp*, *mirrored x* and *lost dims* (every non-image dimension fixed at "
+        "0.5): deliberate regressions (seed 0).",
         "",
         "| config | size, spp | sampler | metric | own min / med / max | other samplers "
-        "(med / max) | suggested | bound | half spp | mirrored x | s/render |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "(med / max) | suggested | bound | half spp | mirrored x | lost dims | s/render |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         own = r["own"]
@@ -144,7 +161,7 @@ def main(argv: list[str] | None = None) -> int:
             f"| `{r['config']}` | {r['size']}, {r['spp']} | {r['sampler']} | {r['metric']} | "
             f"{fmt(min(own))} / {fmt(float(np.median(own)))} / {fmt(max(own))} | {others} | "
             f"{fmt(r['suggested'])} | {r['bound']} | {fmt(r['half_spp'])} | "
-            f"{fmt(r['mirrored'])} | {r['seconds_per_render']:.2f} |")
+            f"{fmt(r['mirrored'])} | {fmt(r['lost_dims'])} | {r['seconds_per_render']:.2f} |")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text("\n".join(lines) + "\n", encoding="utf-8")
     print(f"-> {args.out}")

@@ -8,6 +8,6 @@ output: {dir: ../../out/functions/defocused_edge}
 seed: 0
 regression:
   reference: ../refs/functions/defocused_edge_64.exr
-  overrides: {image.width: 64, image.height: 64, samples.spp: 4}
+  overrides: {image.width: 64, image.height: 64, samples.spp: 16}
   metric: relmse
-  max: 0.069   # 1.5 x the worst of 16 seeds (docs/regression_bounds.md)
+  max: 0.0067   # 1.5 x the worst of 16 seeds (docs/regression_bounds.md)

@@ -8,6 +8,6 @@ output: {dir: ../../out/functions/gaussian}
 seed: 0
 regression:
   reference: ../refs/functions/gaussian_64.exr
-  overrides: {image.width: 64, image.height: 64, samples.spp: 4}
+  overrides: {image.width: 64, image.height: 64, samples.spp: 16}
   metric: relmse
-  max: 7.9e-06   # 1.5 x the worst of 16 seeds (docs/regression_bounds.md)
+  max: 1.1e-07   # 1.5 x the worst of 16 seeds (docs/regression_bounds.md)

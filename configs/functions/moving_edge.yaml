@@ -8,6 +8,6 @@ output: {dir: ../../out/functions/moving_edge}
 seed: 0
 regression:
   reference: ../refs/functions/moving_edge_64.exr
-  overrides: {image.width: 64, image.height: 64, samples.spp: 4}
+  overrides: {image.width: 64, image.height: 64, samples.spp: 16}
   metric: relmse
-  max: 0.041   # 1.5 x the worst of 16 seeds (docs/regression_bounds.md)
+  max: 0.0038   # 1.5 x the worst of 16 seeds (docs/regression_bounds.md)

@@ -8,6 +8,6 @@ output: {dir: ../../out/functions/spike}
 seed: 0
 regression:
   reference: ../refs/functions/spike_64.exr
-  overrides: {image.width: 64, image.height: 64, samples.spp: 4}
+  overrides: {image.width: 64, image.height: 64, samples.spp: 16}
   metric: relmse
-  max: 0.0095   # 1.5 x the worst of 16 seeds (docs/regression_bounds.md)
+  max: 0.0012   # 1.5 x the worst of 16 seeds (docs/regression_bounds.md)

@@ -1,0 +1,106 @@
+"""Real regressions fail the bundled bounds; the unbroken copy passes.
+
+Each test copies a bundled config (and its stored reference) into a temporary folder,
+breaks one thing on purpose (the scene, the sampler, a dimension, the sample budget, the
+image orientation) and runs the check exactly as ``kdpar check`` does.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from kdpar import sanitize
+from kdpar.check import load_target, run_check
+from kdpar.samplers import sobol
+from tests.check_util import copy_config
+
+
+def check(path, tmp_path):
+    return run_check(load_target(path), tmp_path / "chk")
+
+
+@pytest.mark.parametrize("name", ["functions/edge.yaml", "functions/defocused_edge.yaml",
+                                  "functions/spike.yaml"])
+def test_unbroken_copy_passes(tmp_path, name):
+    res = check(copy_config(name, tmp_path), tmp_path)
+    assert res.passed, res.line()
+    assert 0 < res.value <= res.bound
+
+
+def test_moved_edge_fails(tmp_path):
+    # the scene changed: the edge moved by one pixel (1/64) to the right
+    res = check(copy_config("functions/edge.yaml", tmp_path, oracle__offset=0.5 + 1 / 64),
+                tmp_path)
+    assert not res.passed
+    assert res.value > 2 * res.bound
+    assert "relmse" in res.line() and "> max" in res.line()
+    assert res.rendered.is_file() and res.reference.is_file()
+
+
+def test_moved_spike_by_a_quarter_pixel_fails(tmp_path):
+    # a thin bright feature, moved by a quarter of its own width's pixel
+    res = check(copy_config("functions/spike.yaml", tmp_path, oracle__offset=0.5 + 0.25 / 64),
+                tmp_path)
+    assert not res.passed and res.value > res.bound
+
+
+def _wrap_evaluate(monkeypatch, change):
+    original = sanitize.evaluate
+
+    def broken(oracle, points, **kw):
+        points = np.array(points, copy=True)
+        change(points)
+        return original(oracle, points, **kw)
+
+    monkeypatch.setattr(sanitize, "evaluate", broken)
+
+
+def test_mirrored_camera_fails(tmp_path, monkeypatch):
+    cfg = copy_config("functions/soft_shadow.yaml", tmp_path)
+    _wrap_evaluate(monkeypatch, lambda p: p.__setitem__((slice(None), 0), 1.0 - p[:, 0]))
+    res = check(cfg, tmp_path)
+    assert not res.passed and res.value > 100 * res.bound
+
+
+@pytest.mark.parametrize("name", ["functions/defocused_edge.yaml",
+                                  "functions/moving_edge.yaml", "functions/soft_shadow.yaml"])
+def test_lost_dimension_fails(tmp_path, monkeypatch, name):
+    # the sampler stops covering the non-image dimensions: lens / shutter / light fixed
+    cfg = copy_config(name, tmp_path)
+    _wrap_evaluate(monkeypatch, lambda p: p.__setitem__((slice(None), slice(2, None)), 0.5))
+    res = check(cfg, tmp_path)
+    assert not res.passed and res.value > 2 * res.bound
+
+
+def test_halved_spp_budget_fails(tmp_path, monkeypatch):
+    # a budget bug: every pixel gets only the first half of its samples
+    original = sobol.sobol_points
+
+    def half_budget(seed, purpose, width, height, r0, r1, spp, d):
+        pts = original(seed, purpose, width, height, r0, r1, spp, d)
+        return pts.reshape(-1, spp, d)[:, : spp // 2].reshape(-1, d)
+
+    monkeypatch.setattr(sobol, "sobol_points", half_budget)
+    for name in ("functions/edge.yaml", "functions/moving_edge.yaml",
+                 "functions/gaussian.yaml"):
+        res = check(copy_config(name, tmp_path / name), tmp_path / name)
+        assert not res.passed, res.line()
+        assert res.value > 1.2 * res.bound
+
+
+def test_random_sampler_in_place_of_sobol_fails(tmp_path):
+    # a sampler regression: the stratification is lost
+    for name in ("functions/edge.yaml", "functions/disc.yaml", "functions/moving_edge.yaml"):
+        cfg = copy_config(name, tmp_path / name, sampler={"type": "random"})
+        res = check(cfg, tmp_path / name)
+        assert not res.passed and res.value > 1.5 * res.bound
+
+
+@pytest.mark.parametrize("seed", [3, 11])
+def test_another_seed_passes(tmp_path, seed):
+    # harmless changes (here: other samples of the same sampler) stay within the bound
+    for name in ("functions/edge.yaml", "functions/soft_shadow.yaml"):
+        cfg = copy_config(name, tmp_path / name, seed=seed)
+        res = check(cfg, tmp_path / name)
+        assert res.passed, res.line()
