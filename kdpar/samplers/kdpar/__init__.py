@@ -1,0 +1,162 @@
+"""``sampler: {type: kdpar}``: two-level kd-tree parallel adaptive sampling (Liu et al. 2012).
+
+========================  =========  ===================================================
+parameter                 default    meaning
+========================  =========  ===================================================
+``omega``                 1.0        eq. 1 omega: more subspaces when larger
+``M_c``                   1e7        eq. 1: samples that fit in memory (fixed, not measured)
+``initial_fraction_min``  0.01       N_I is clamped to [min, max] x N_T (paper: 1-5 %)
+``initial_fraction_max``  0.05
+``min_subspaces``         16         N_I >= min_subspaces x U_Omega (U_Omega is lowered,
+                                     never below 8, when that exceeds the max fraction)
+``prepare_capacity``      512        U_Omega of the prepare tree
+``refine_capacity``       8          U_Omega of the sub kd-trees (paper: 4-8)
+``rho``                   0.5        eq. 4 rho (paper: 0.5-0.75)
+``nonimage_extent``       2.0        pixel units a non-image dimension spans in the metric
+``dart_tries``            8          Poisson candidates per dart; then the best candidate
+``batch_size``            64         B: darts per oracle call (B = 1 is the paper's loop)
+``eps0``                  0.02       eq. 5 guard: |f - f~| / (f~ + eps0)
+``alpha_blend``           true       eq. 6 blend with the parent's ideal (false: alpha = 1)
+``alpha_mode``            linear     Gaussian of the volume (paper) or of its logarithm
+``feature_size``          4.0        eq. 6, in pixel columns (metric volume / extent^(D-2))
+``delta``                 4.0        eq. 6 width (in pixel columns, or in ln units for log)
+``f_dep`` / ``f_mot``     true       eq. 7 / eq. 8 when the oracle gives depth / velocity
+``f_strength``            1.0        lambda of F_x = (1 + lambda F_dep)(1 + lambda F_mot)
+``coc_min``               0.25       eq. 7: CoC clamp in pixels (F_dep <= 1 / coc_min)
+``anisotropic``           true       §5.3 anisotropic darts (false: isotropic)
+``anisotropy``            0.5        stretch = min(1 + anisotropy |a|, max_stretch)
+``max_stretch``           4.0
+``border_extension``      true       §5.4 border bands with fake samples
+``noise_removal``         true       §6.1 kNN outlier removal
+``outlier_k``             8          group size (leader + k nearest neighbours)
+``outlier_tau``           3.0        difference > tau x group variance ...
+``outlier_floor``         20.0       ... and > floor x (neighbours' mean + eps0)
+``sheared``               false      §6.2 spread leaves along their motion path
+``shear_steps``           16         time slices of a sheared leaf (at most)
+========================  =========  ===================================================
+
+Stages (pure functions): :mod:`.prepare` (section 4, in ``plan``), :mod:`.refine` (section
+5) and :mod:`.reconstruct` (section 6), both in ``run_task``. See ``docs/sampler.md``.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from kdpar.config import Config
+from kdpar.dims import metric_scale
+from kdpar.errors import UserError
+from kdpar.oracle import Oracle
+from kdpar.registry import Plugin
+from kdpar.samplers.base import Plan, Task, TaskResult
+from kdpar.samplers.kdpar import _kernels as K
+from kdpar.samplers.kdpar.params import KdparParams
+from kdpar.samplers.kdpar.prepare import Prepared, prepare
+from kdpar.samplers.kdpar.reconstruct import reconstruct
+from kdpar.samplers.kdpar.refine import refine
+
+
+def make_tasks(config: Config, prep: Prepared, dims: tuple[str, ...]) -> list[Task]:
+    """One task per subspace: its box, budget, border and samples, as plain arrays."""
+    p: KdparParams = config.sampler
+    tree = prep.tree
+    scale = metric_scale(dims, config.image.width, config.image.height, p.nonimage_extent)
+    leaves = prep.leaves
+    los, his = tree.lo[leaves], tree.hi[leaves]
+    du = prep.border[:, None] / scale[None, :]
+    ext_lo = np.maximum(los - du, 0.0)
+    ext_hi = np.minimum(his + du, 1.0)
+    have_aux = bool(np.isfinite(tree.aux[:tree.n_samples, 0]).any())
+    tasks = []
+    for i, leaf in enumerate(leaves):
+        own = tree.slots[leaf, :tree.nin[leaf, K.NSAMP]].copy()
+        touch = np.nonzero(np.all((los < ext_hi[i]) & (his > ext_lo[i]), axis=1))[0]
+        band = []
+        for j in touch:
+            if j == i:
+                continue
+            s = tree.slots[leaves[j], :tree.nin[leaves[j], K.NSAMP]]
+            q = tree.pts[s]
+            band.append(q[np.all((q >= ext_lo[i]) & (q < ext_hi[i]), axis=1)])
+        data = {
+            "lo": los[i].copy(), "hi": his[i].copy(),
+            "budget": int(prep.final[i] - len(own)), "final": int(prep.final[i]),
+            "border": float(prep.border[i]),
+            "points": tree.pts[own].copy(), "rgb": tree.rgb[own].copy(),
+            "aux": tree.aux[own].copy() if have_aux else None,
+            "band_points": np.concatenate(band) if band else np.zeros((0, len(dims))),
+            "ideal": float(tree.nfl[leaf, K.IDEAL]), "error": float(tree.nfl[leaf, K.ERR]),
+        }
+        tasks.append(Task(id=i, samples=int(prep.final[i]), data=data))
+    return tasks
+
+
+class KdparSampler:
+    def plan(self, config: Config, oracle: Oracle) -> Plan:
+        dims = tuple(oracle.dimensions)
+        p: KdparParams = config.sampler
+        if config.total_samples < 2 * p.refine_capacity:
+            raise UserError(f"N_T = {config.total_samples} is too small for kdpar (needs at "
+                            f"least {2 * p.refine_capacity} samples)", config.source,
+                            "samples.spp")
+        prep = prepare(config, oracle)
+        tasks = make_tasks(config, prep, dims)
+        n_t = config.total_samples
+        final = prep.final
+        stats = {
+            "N_Delta": len(tasks), "N_I": prep.n_initial, "N_I_over_N_T": prep.n_initial / n_t,
+            "prepare_capacity_used": prep.capacity, "flat_budgets": prep.flat,
+            "budgets": {"min": int(final.min()), "median": float(np.median(final)),
+                        "max": int(final.max())},
+            "prepare_rejected_candidates": int(prep.tree.cnt[K.C_REJECT]),
+            "prepare_fallback_darts": int(prep.tree.cnt[K.C_FALLBACK]),
+            "prepare_s": prep.seconds,
+        }
+        return Plan(tasks=tasks, evaluations=prep.n_initial, stats=stats,
+                    sanitized=prep.sanitized)
+
+    def run_task(self, config: Config, task: Task, oracle: Oracle) -> TaskResult:
+        t0 = time.perf_counter()
+        dims = tuple(oracle.dimensions)
+        tdim = dims.index("t") if "t" in dims else -1
+        ref = refine(config, task, oracle)
+        t1 = time.perf_counter()
+        window, channels, st = reconstruct(config, ref.tree, np.asarray(task.data["lo"]),
+                                           np.asarray(task.data["hi"]), tdim)
+        t2 = time.perf_counter()
+        channels["subspace"] = np.where(channels["weight"] > 0, float(task.id), -np.inf)
+        real = int(len(task.data["points"]) + ref.evaluations)
+        stats = {**st, "fake_samples": ref.fake,
+                 "rejected_candidates": int(ref.tree.cnt[K.C_REJECT]),
+                 "fallback_darts": int(ref.tree.cnt[K.C_FALLBACK]),
+                 "refine_s": t1 - t0, "reconstruct_s": t2 - t1, "real_samples": real}
+        return TaskResult(id=task.id, window=window, channels=channels, samples=real,
+                          evaluations=ref.evaluations, seconds=t2 - t0, stats=stats,
+                          sanitized=ref.sanitized, max_channels=("subspace",))
+
+    def combine_stats(self, results: list[TaskResult], plan: Plan) -> dict:
+        s = dict(plan.stats)
+
+        def total(key):
+            return int(sum(r.stats.get(key, 0) for r in results))
+
+        s.update({
+            "fake_samples": total("fake_samples"),
+            "rejected_candidates": total("rejected_candidates")
+            + s.get("prepare_rejected_candidates", 0),
+            "fallback_darts": total("fallback_darts") + s.get("prepare_fallback_darts", 0),
+            "outliers_removed": total("outliers_removed"),
+            "leaves": total("leaves"),
+            "max_depth": max((r.stats.get("max_depth", 0) for r in results), default=0),
+            "real_samples": total("real_samples"),
+            "stages_s": {"prepare": s.get("prepare_s", 0.0),
+                         "refine": float(sum(r.stats.get("refine_s", 0.0) for r in results)),
+                         "reconstruct": float(sum(r.stats.get("reconstruct_s", 0.0)
+                                                  for r in results))},
+        })
+        return s
+
+
+PLUGIN = Plugin("kdpar", KdparParams, lambda config: KdparSampler())

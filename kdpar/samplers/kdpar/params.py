@@ -1,0 +1,100 @@
+"""The parameters of ``sampler: {type: kdpar}`` (the table is in the package docstring)."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import numpy as np
+from pydantic import Field, model_validator
+
+from kdpar.config import Config, PluginParams
+from kdpar.samplers.kdpar import _kernels as K
+
+
+class KdparParams(PluginParams):
+    type: Literal["kdpar"] = "kdpar"
+    # prepare (section 4, eq. 1)
+    omega: float = Field(default=1.0, ge=0.0, le=1.0, description="eq. 1 omega")
+    M_c: float = Field(default=1e7, gt=0, description="eq. 1: samples that fit in memory")
+    initial_fraction_min: float = Field(default=0.01, ge=0.0, le=1.0)
+    initial_fraction_max: float = Field(default=0.05, gt=0.0, le=1.0)
+    min_subspaces: int = Field(default=16, ge=1)
+    prepare_capacity: int = Field(default=512, ge=2, description="U_Omega of prepare")
+    # refine (section 5)
+    refine_capacity: int = Field(default=8, ge=2, le=64, description="U_Omega of refine")
+    rho: float = Field(default=0.5, gt=0.0, le=1.0, description="eq. 4 rho")
+    nonimage_extent: float = Field(default=2.0, gt=0.0,
+                                   description="pixel units spanned by a non-image dimension")
+    dart_tries: int = Field(default=8, ge=1, le=1000)
+    batch_size: int = Field(default=64, ge=1, description="B: darts per oracle call")
+    # error (eq. 5-8)
+    eps0: float = Field(default=0.02, gt=0.0)
+    alpha_blend: bool = True
+    alpha_mode: Literal["linear", "log"] = "linear"
+    feature_size: float = Field(default=4.0, gt=0.0, description="pixel columns")
+    delta: float = Field(default=4.0, gt=0.0)
+    f_dep: bool = True
+    f_mot: bool = True
+    f_strength: float = Field(default=1.0, ge=0.0)
+    coc_min: float = Field(default=0.25, gt=0.0, description="pixels")
+    # anisotropy (section 5.3)
+    anisotropic: bool = True
+    anisotropy: float = Field(default=0.5, ge=0.0)
+    max_stretch: float = Field(default=4.0, ge=1.0)
+    # borders (section 5.4)
+    border_extension: bool = True
+    # reconstruction (section 6)
+    noise_removal: bool = True
+    outlier_k: int = Field(default=8, ge=2, le=64)
+    outlier_tau: float = Field(default=3.0, gt=0.0)
+    outlier_floor: float = Field(default=20.0, ge=0.0)
+    sheared: bool = False
+    shear_steps: int = Field(default=16, ge=1, le=256)
+
+    @model_validator(mode="after")
+    def _check(self) -> KdparParams:
+        if self.initial_fraction_min > self.initial_fraction_max:
+            raise ValueError("initial_fraction_min exceeds initial_fraction_max")
+        return self
+
+    @property
+    def wants_aux(self) -> bool:
+        return self.f_dep or self.f_mot or self.sheared
+
+    @staticmethod
+    def memory_estimate(config: Config, d: int) -> int:
+        """Bytes of the largest subspace's tree and samples, roughly (a worker holds one)."""
+        p = config.sampler
+        n_t = config.total_samples
+        per_sub = n_t / max(p.min_subspaces, 1) * 2.0   # budgets are uneven: allow 2x
+        per_sample = (d + 3 + 1 + 4 + 1) * 8 + 1 + 1
+        per_node = (3 * d + K.NF) * 8 + K.NI * 8 + (p.refine_capacity + 1) * 8 + 4 * 8
+        prepare = n_t * p.initial_fraction_max * per_sample
+        return int(per_sub * (per_sample + 2.0 * per_node) + prepare)
+
+
+def kernel_params(p: KdparParams, capacity: int, width: int, height: int,
+                  camera: dict | None, tdim: int, have_aux: bool) -> np.ndarray:
+    """The ``prm`` vector of the kernels."""
+    prm = np.zeros(K.NP)
+    prm[K.P_RHO] = p.rho
+    prm[K.P_U] = capacity
+    prm[K.P_EPS0] = p.eps0
+    prm[K.P_FS] = p.feature_size
+    prm[K.P_DELTA] = p.delta
+    prm[K.P_LOGMODE] = 1.0 if p.alpha_mode == "log" else 0.0
+    prm[K.P_BLEND] = 1.0 if p.alpha_blend else 0.0
+    prm[K.P_ANISO] = p.anisotropy if p.anisotropic else 0.0
+    prm[K.P_MAXSTRETCH] = p.max_stretch
+    prm[K.P_TRIES] = p.dart_tries
+    prm[K.P_FSTR] = p.f_strength
+    lens = float(camera.get("lens_radius", 0.0)) if camera else 0.0
+    prm[K.P_C1] = float(camera.get("focal_length_px", 1.0)) if camera else 1.0
+    prm[K.P_FOCAL] = float(camera.get("focal_distance", 1.0)) if camera else 1.0
+    prm[K.P_LENS] = lens
+    prm[K.P_COCMIN] = p.coc_min
+    prm[K.P_FDEP] = 1.0 if (p.f_dep and have_aux and lens > 0.0) else 0.0
+    prm[K.P_FMOT] = 1.0 if (p.f_mot and have_aux and tdim >= 0) else 0.0
+    prm[K.P_TDIM] = tdim
+    prm[K.P_LOGPX] = float(np.log(float(width) * float(height)))
+    return prm

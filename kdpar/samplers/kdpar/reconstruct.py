@@ -1,0 +1,143 @@
+"""Section 6, reconstruct: one refined subspace -> its sub-image.
+
+1. Every inner leaf is split until it holds one sample (geometry only; children keep the
+   error and anisotropic vector of their parent). Band leaves are clipped away.
+2. Noise removal (§6.1, after DeCoro et al.): each real sample leads a group with its k
+   nearest neighbours (sampling metric). The group's variance is the mean absolute
+   difference of its members from the group mean; the leader is an outlier when its own
+   difference exceeds ``tau`` times that variance *and* ``floor * (m + eps0)``, ``m`` the
+   mean of the other members (the relative floor leaves flat and merely bright regions
+   alone: with the leader in its own group the ratio test alone is bounded by (k + 1) / 2,
+   so it cannot tell a firefly from a lone sample on an edge). An outlier's region takes the
+   value of the adjacent leaf of its sibling subtree (the leaf merges with its brother), or
+   the mean of its neighbours when that leaf is an outlier too.
+3. eq. 10: each leaf adds value x (unit-cube volume inside each pixel's column) x W H; the
+   weight channel gets the same coverage, so each pixel's weights sum to 1 over all
+   subspaces. Optionally (``sheared``, with velocity, §6.2) a leaf is spread along its motion
+   path over its time extent.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from kdpar.config import Config
+from kdpar.samplers.kdpar import _kernels as K
+from kdpar.samplers.kdpar.params import KdparParams
+from kdpar.samplers.kdpar.tree import Tree
+
+
+def find_outliers(pts_metric: np.ndarray, lum: np.ndarray, k: int, tau: float, floor: float,
+                  eps0: float) -> tuple[np.ndarray, np.ndarray]:
+    """§6.1: boolean outlier mask and, per sample, its neighbours' indices ``(n, k)``."""
+    n = len(lum)
+    if n < k + 1:
+        return np.zeros(n, bool), np.zeros((n, 0), np.int64)
+    _, nb = cKDTree(pts_metric).query(pts_metric, k=k + 1)
+    group = lum[nb]                                    # the leader is nb[:, 0] (itself)
+    m = group.mean(axis=1)
+    var = np.abs(group - m[:, None]).mean(axis=1)
+    diff = np.abs(lum - m)
+    others = group[:, 1:].mean(axis=1)
+    out = (diff > tau * var) & (diff > floor * (others + eps0))
+    return out, nb[:, 1:]
+
+
+def sibling_leaf(tree: Tree, leaf: int) -> int:
+    """The leaf of the sibling subtree adjacent to ``leaf`` (-1 if the sibling is band)."""
+    par = tree.nin[leaf, K.PARENT]
+    if par < 0:
+        return -1
+    left = tree.nin[par, K.LEFT]
+    node = left + (1 if leaf == left else 0)
+    if tree.nin[node, K.BAND]:
+        return -1
+    c = 0.5 * (tree.lo[leaf] + tree.hi[leaf])
+    while tree.nin[node, K.SPLIT] >= 0:
+        dim = tree.nin[node, K.SPLIT]
+        node = tree.nin[node, K.LEFT] + (1 if c[dim] >= tree.nfl[node, K.SVAL] else 0)
+    return int(node)
+
+
+def pixel_window(lo: np.ndarray, hi: np.ndarray, width: int, height: int,
+                 pad: tuple[int, int] = (0, 0)) -> tuple[int, int, int, int]:
+    """``(y0, y1, x0, x1)``: the pixels a box's (x, y) extent touches, grown by ``pad``."""
+    x0 = max(0, int(math.floor(lo[0] * width)) - pad[0])
+    x1 = min(width, int(math.ceil(hi[0] * width)) + pad[0])
+    y0 = max(0, int(math.floor(lo[1] * height)) - pad[1])
+    y1 = min(height, int(math.ceil(hi[1] * height)) + pad[1])
+    return y0, max(y1, y0 + 1), x0, max(x1, x0 + 1)
+
+
+def reconstruct(config: Config, tree: Tree, lo: np.ndarray, hi: np.ndarray,
+                tdim: int) -> tuple[tuple[int, int, int, int], dict[str, np.ndarray], dict]:
+    """Run section 6 on a refined subspace; returns the window, channels and stats."""
+    p: KdparParams = config.sampler
+    w, h = config.image.width, config.image.height
+    inner = tree.leaves(band=False)
+    vol = np.prod(tree.hi[inner] - tree.lo[inner], axis=1)
+    tree.nfl[inner, K.ERR] = tree.nfl[inner, K.ERR] / vol      # error per unit volume (AOV)
+    n_real = int(tree.nin[inner, K.NSAMP].sum())
+    tree.reserve(0, 2 * n_real + 2)
+    K.final_split(tree.lo, tree.hi, tree.aniso, tree.nin, tree.nfl, tree.slots, tree.pts,
+                  tree.cnt, tree.scale)
+    leaves = tree.leaves(band=False)
+    ns = tree.nin[leaves, K.NSAMP]
+    leaves = leaves[ns > 0]
+    ns = ns[ns > 0]
+    rep = tree.slots[leaves, 0]                  # the leaf's sample
+    value = tree.rgb[rep].copy()
+    for q in np.nonzero(ns > 1)[0]:              # samples that coincide: their mean
+        value[q] = tree.rgb[tree.slots[leaves[q], :ns[q]]].mean(axis=0)
+    removed = 0
+    if p.noise_removal:
+        pm = tree.pts[rep] * tree.scale
+        out, nb = find_outliers(pm, tree.lum[rep], p.outlier_k, p.outlier_tau,
+                                p.outlier_floor, p.eps0)
+        removed = int(out.sum())
+        if removed:
+            row_of = {int(leaf): q for q, leaf in enumerate(leaves)}
+            orig = value.copy()
+            for q in np.nonzero(out)[0]:
+                sib = sibling_leaf(tree, int(leaves[q]))
+                r = row_of.get(sib, -1)
+                if r >= 0 and not out[r]:
+                    value[q] = orig[r]
+                else:
+                    value[q] = orig[nb[q][~out[nb[q]]]].mean(axis=0) if (~out[nb[q]]).any() \
+                        else orig[nb[q]].mean(axis=0)
+    shear = p.sheared and tdim >= 0 and np.isfinite(tree.aux[rep, 1]).all()
+    vel = tree.aux[rep, 1:3].copy() if shear else np.zeros((len(rep), 2))
+    ts = tree.pts[rep, tdim].copy() if shear else np.zeros(len(rep))
+    pad = (0, 0)
+    if shear:
+        tl = tree.hi[leaves, tdim] - tree.lo[leaves, tdim]
+        pad = (int(math.ceil(float(np.max(np.abs(vel[:, 0]) * tl, initial=0.0)))) + 1,
+               int(math.ceil(float(np.max(np.abs(vel[:, 1]) * tl, initial=0.0)))) + 1)
+    y0, y1, x0, x1 = pixel_window(lo, hi, w, h, pad)
+    rgb = np.zeros((y1 - y0, x1 - x0, 3))
+    weight = np.zeros((y1 - y0, x1 - x0))
+    err = np.zeros((y1 - y0, x1 - x0))
+    K.accumulate(tree.lo, tree.hi, leaves, value, tree.nfl[leaves, K.ERR], lo, hi, w, h, y0,
+                 x0, vel, ts, tdim, p.shear_steps if shear else 0, rgb, weight, err)
+    sp = tree.pts[rep]
+    col = np.clip((sp[:, 0] * w).astype(np.int64), x0, x1 - 1) - x0
+    row = np.clip((sp[:, 1] * h).astype(np.int64), y0, y1 - 1) - y0
+    spp = np.bincount(row * (x1 - x0) + col, minlength=(y1 - y0) * (x1 - x0)).astype(
+        np.float64).reshape(y1 - y0, x1 - x0)
+    channels = {"rgb": rgb, "weight": weight, "spp": spp, "error": err}
+    stats = {"leaves": int(len(leaves)), "outliers_removed": removed,
+             "max_depth": int(tree.cnt[K.C_MAXDEPTH])}
+    if np.isfinite(tree.aux[rep, 0]).any():
+        dep = tree.aux[rep, 0]
+        fin = np.isfinite(dep)
+        flat = (row * (x1 - x0) + col)[fin]
+        n = (y1 - y0) * (x1 - x0)
+        channels["depth"] = np.bincount(flat, weights=dep[fin], minlength=n).reshape(
+            y1 - y0, x1 - x0)
+        channels["depth_weight"] = np.bincount(flat, minlength=n).astype(np.float64).reshape(
+            y1 - y0, x1 - x0)
+    return (y0, y1, x0, x1), channels, stats
