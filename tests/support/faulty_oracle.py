@@ -5,8 +5,9 @@ included, when ``KDPAR_PLUGINS=tests.support.faulty_oracle`` is in the environme
 repository root is importable (pytest puts it on ``sys.path``; subprocesses get
 ``PYTHONPATH``). Its parameters are the ``function`` oracle's, so its image is the same.
 
-What goes wrong comes from the environment variable ``KDPAR_TEST_FAULT`` (JSON), not from
-the config, so a faulty run has the same config hash as a clean one and can be resumed:
+What goes wrong comes from the environment variable ``KDPAR_TEST_FAULT`` (a JSON object,
+or a list of them), not from the config, so a faulty run has the same config hash as a
+clean one and can be resumed:
 
 ===========  =======================================================================
 key          meaning
@@ -47,10 +48,10 @@ class FaultyOracle(FunctionOracle):
     def __init__(self, params: FaultyParams, width: int, height: int):
         super().__init__(params, width, height)
         self.height = height
-        self.fault = json.loads(os.environ.get(FAULT_ENV) or "{}")
+        faults = json.loads(os.environ.get(FAULT_ENV) or "[]")
+        self.faults = faults if isinstance(faults, list) else [faults]
 
-    def _triggered(self, points: np.ndarray) -> bool:
-        f = self.fault
+    def _triggered(self, f: dict, points: np.ndarray) -> bool:
         if not f.get("mode"):
             return False
         row = f.get("row")
@@ -66,14 +67,15 @@ class FaultyOracle(FunctionOracle):
         return True
 
     def evaluate(self, points: np.ndarray, want_aux: bool = False) -> OracleResult:
-        if self._triggered(points):
-            mode = self.fault["mode"]
-            if mode == "raise":
-                raise ValueError(self.fault.get("message", "the faulty oracle failed"))
-            if mode == "kill":
+        for f in self.faults:
+            if not self._triggered(f, points):
+                continue
+            if f["mode"] == "raise":
+                raise ValueError(f.get("message", "the faulty oracle failed"))
+            if f["mode"] == "kill":
                 os.kill(os.getpid(), signal.SIGKILL)
-            if mode == "sleep":
-                time.sleep(float(self.fault.get("seconds", 0.1)))
+            if f["mode"] == "sleep":
+                time.sleep(float(f.get("seconds", 0.1)))
         return super().evaluate(points, want_aux)
 
 
@@ -85,7 +87,9 @@ PLUGIN = Plugin("faulty", FaultyParams, _build)
 registry.register("oracle", PLUGIN)
 
 
-def fault_env(**fault) -> dict[str, str]:
-    """Environment entries that make the faulty oracle misbehave as ``fault`` says."""
-    return {FAULT_ENV: json.dumps(fault), registry.PLUGINS_ENV: "tests.support.faulty_oracle",
+def fault_env(*faults: dict, **fault) -> dict[str, str]:
+    """Environment entries that make the faulty oracle misbehave as ``faults`` (dicts) or
+    the keyword ``fault`` say."""
+    return {FAULT_ENV: json.dumps([*faults, fault] if fault else list(faults)),
+            registry.PLUGINS_ENV: "tests.support.faulty_oracle",
             "PYTHONPATH": str(Path(__file__).resolve().parents[2])}

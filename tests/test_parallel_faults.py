@@ -1,0 +1,82 @@
+"""Faults: a worker SIGKILLed mid-task, an oracle that raises, the whole render killed."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from tests.cli_util import run_cli
+from tests.support.faulty_oracle import fault_env
+from tests.support.procs import KDPAR, kill_tree, started, wait_for
+from tests.support.render_util import assert_bit_identical, make_config, raw_config, render_to
+
+# row 20 lies in task 1 (rows 16-31); with 65536-point batches of 4 rows it is in batch 2
+
+
+@pytest.fixture
+def clean(tmp_path):
+    """The image of the faulty oracle when nothing goes wrong (serial)."""
+    buf, exr, _ = render_to(make_config(tmp_path / "clean", oracle="faulty"), tmp_path / "clean")
+    return buf, exr
+
+
+def _faults(monkeypatch, *faults, **fault):
+    for k, v in fault_env(*faults, **fault).items():
+        monkeypatch.setenv(k, v)
+
+
+def test_killed_worker_and_raising_oracle_are_retried_bit_identical(tmp_path, monkeypatch,
+                                                                    clean):
+    # task 1's worker is SIGKILLed once, task 2's oracle raises once
+    _faults(monkeypatch, {"mode": "kill", "row": 20, "once": str(tmp_path / "killed")},
+            {"mode": "raise", "row": 40, "once": str(tmp_path / "raised")})
+    out = tmp_path / "run"
+    cfg = make_config(out, oracle="faulty", executor={"type": "process", "workers": 2})
+    buf, exr, stats = render_to(cfg, out, checkpoint=out / "checkpoint")
+    assert (tmp_path / "killed").exists() and (tmp_path / "raised").exists()
+    assert stats["retried_tasks"] == 2
+    assert_bit_identical(buf, clean[0])
+    assert_bit_identical(exr, clean[1])
+
+
+def test_oracle_always_raising_fails_naming_task_and_batch(tmp_path, monkeypatch):
+    _faults(monkeypatch, mode="raise", row=20, message="lamp exploded")
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text(json.dumps(raw_config(tmp_path / "run", oracle="faulty", executor={
+        "type": "process", "workers": 1, "retries": 1})))
+    code, _, err = run_cli("render", str(cfg), "--quiet")
+    assert code == 2
+    lines = [ln for ln in err.splitlines() if "giving up" in ln]
+    assert len(lines) == 1, err
+    line = lines[0]
+    assert "ValueError: lamp exploded" in line and "task 1 " in line and "batch 2" in line
+    assert "2 times" in line
+    # the finished tasks stay in the checkpoint, the failed one is not there
+    kept = {p.name for p in (tmp_path / "run" / "checkpoint").glob("task_*.json")}
+    assert "task_000000.json" in kept and "task_000001.json" not in kept
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("after_tasks", [1, 2, 3])
+@pytest.mark.parametrize("resume_executor", ["serial", "process"])
+def test_kill_9_whole_render_then_resume_bit_identical(tmp_path, clean, after_tasks,
+                                                       resume_executor):
+    out = tmp_path / "run"
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text(json.dumps(raw_config(out, oracle="faulty",
+                                         executor={"type": "process", "workers": 2})))
+    ck = out / "checkpoint"
+    with started([*KDPAR, "render", str(cfg), "--quiet"],
+                 fault_env(mode="sleep", seconds=0.1)) as proc:
+        wait_for(lambda: len(list(ck.glob("task_*.json"))) >= after_tasks, 60, "tasks")
+        kill_tree(proc)
+    saved = len(list(ck.glob("task_*.json")))
+    assert saved >= after_tasks
+    code, _, err = run_cli("render", str(cfg), "--quiet", "--resume", "--set",
+                           f"executor.type={resume_executor}")
+    assert code == 0, err
+    stats = json.loads((out / "stats.json").read_text())
+    assert stats["resumed_tasks"] == saved
+    from kdpar.io.exr import read_exr
+    assert_bit_identical(read_exr(out / "image.exr")[0], clean[1])
