@@ -83,6 +83,8 @@ def load_mesh_file(path: Path, field: str) -> tuple[np.ndarray, np.ndarray]:
 
     if not path.is_file():
         raise UserError("mesh file not found", path, field)
+    if path.stat().st_size == 0:
+        raise UserError("mesh file is empty", path, field)
     try:
         mesh = trimesh.load(path, force="mesh", process=False)
     except Exception as exc:  # trimesh raises many kinds on a bad file
