@@ -1,0 +1,173 @@
+"""``executor: {type: dask}``: tasks on a Dask distributed cluster.
+
+=============  ============  ==============================================================
+parameter      default       meaning
+=============  ============  ==============================================================
+``address``    none          ``tcp://host:port`` of a running ``dask scheduler``; none starts
+                             a LocalCluster of ``workers`` processes on 127.0.0.1
+``workers``    CPU count     worker processes of the LocalCluster (ignored with ``address``)
+``retries``    2             retries of a task whose oracle raised; a LocalCluster also
+                             reschedules a task whose worker died this many times
+``timeout``    30            seconds to wait for the scheduler to answer
+=============  ============  ==============================================================
+
+Every worker runs one task at a time (one thread) with ``NUMBA_NUM_THREADS=1``: a
+LocalCluster sets it in its workers' environment; start external workers as
+``NUMBA_NUM_THREADS=1 dask worker tcp://host:8786 --nthreads 1``. The config travels as
+JSON data and the scene with every file the oracle references travels as bytes
+(:mod:`kdpar.executors.bundle`, scattered once to every worker), so workers need kdpar
+installed but never the client's working folder. Plugins registered through
+``KDPAR_PLUGINS`` are imported on the workers too (the client's value is shipped).
+
+Faults: an oracle exception comes back as data and the task is resubmitted (``retries``
+times, then the render fails naming the task and the batch). A worker that dies is the
+scheduler's business: it reschedules the task on another worker, up to its
+``distributed.scheduler.allowed-failures`` (a LocalCluster's is set to ``retries``), after
+which the render fails naming the task. Either way the image is the same, since a task is
+a pure function of the config and its id. On Ctrl-C the futures are cancelled and a
+LocalCluster is shut down.
+"""
+
+from __future__ import annotations
+
+import os
+import uuid
+from collections.abc import Callable, Iterator, Sequence
+from typing import Any, Literal
+
+from pydantic import Field
+
+from kdpar.config import Config, PluginParams
+from kdpar.executors import faults
+from kdpar.executors.base import TaskFn
+from kdpar.log import logger
+from kdpar.registry import PLUGINS_ENV, Plugin
+from kdpar.samplers.base import Task, TaskResult
+
+
+class DaskParams(PluginParams):
+    type: Literal["dask"] = "dask"
+    address: str | None = Field(default=None, pattern=r"^(tcp|tls)://[^/\s:]+:\d+$",
+                                description="tcp://host:port of a dask scheduler")
+    workers: int = Field(default_factory=lambda: os.cpu_count() or 1, ge=1, le=1024,
+                         description="LocalCluster worker processes")
+    retries: int = Field(default=2, ge=0, le=100, description="retries of a failed task")
+    timeout: float = Field(default=30.0, gt=0, description="scheduler connect timeout, s")
+
+
+def run_remote(fn: TaskFn, bundle: dict[str, Any], task: Task, plugins: str) -> tuple:
+    """What a Dask worker runs: ``(kind, TaskResult | Failure, peak RSS MiB, pid)``."""
+    if "numba" not in __import__("sys").modules:
+        faults.single_threaded_numba()
+    if plugins and not os.environ.get(PLUGINS_ENV):
+        os.environ[PLUGINS_ENV] = plugins
+    from kdpar.executors.bundle import materialise
+
+    try:
+        config = materialise(bundle)
+    except Exception as exc:  # a bad bundle fails like the oracle would
+        out: Any = faults.Failure(task.id, f"{type(exc).__name__}: {exc}", None, None, "")
+    else:
+        out = faults.run_guarded(fn, config, task)
+    kind = "failed" if isinstance(out, faults.Failure) else "done"
+    return kind, out, faults.peak_rss_mb(), os.getpid()
+
+
+class DaskExecutor:
+    """Maps tasks over a Dask cluster (see the module doc)."""
+
+    def __init__(self, address: str | None, workers: int, retries: int = 2,
+                 timeout: float = 30.0):
+        self.address = address
+        self.workers = workers
+        self.retries = retries
+        self.timeout = timeout
+        self.client: Any = None
+        self.cluster: Any = None
+        self.on_progress: Callable[[int, int], None] | None = None
+        self.worker_peak_rss_mb: dict[Any, float] = {}
+        self.retried = 0
+
+    def _connect(self) -> Any:
+        if self.client is not None:
+            return self.client
+        import dask
+        from distributed import Client, LocalCluster
+
+        if self.address:
+            self.client = Client(self.address, timeout=self.timeout)
+            return self.client
+        env = {"NUMBA_NUM_THREADS": "1"}
+        if os.environ.get(PLUGINS_ENV):
+            env[PLUGINS_ENV] = os.environ[PLUGINS_ENV]
+        with dask.config.set({"distributed.scheduler.allowed-failures": self.retries,
+                              "distributed.worker.daemon": False}):
+            self.cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1,
+                                        processes=True, host="127.0.0.1",
+                                        dashboard_address=None, env=env)
+            self.client = Client(self.cluster, timeout=self.timeout)
+        return self.client
+
+    def map(self, fn: TaskFn, config: Config, tasks: Sequence[Task]) -> Iterator[TaskResult]:
+        if not tasks:
+            return
+        from distributed import as_completed
+        from distributed.scheduler import KilledWorker
+
+        from kdpar.executors.bundle import make_bundle
+
+        client = self._connect()
+        [bundle] = client.scatter([make_bundle(config)], broadcast=True, hash=False)
+        plugins = os.environ.get(PLUGINS_ENV, "")
+        budget = faults.RetryBudget(self.retries)
+        by_id = {t.id: t for t in tasks}
+        run = uuid.uuid4().hex[:8]
+
+        def submit(task: Task, attempt: int) -> Any:
+            return client.submit(run_remote, fn, bundle, task, plugins, pure=False,
+                                 key=f"kdpar-{run}-task{task.id}-try{attempt}")
+
+        futures = {submit(t, 0): t.id for t in tasks}
+        pending = as_completed(list(futures))
+        try:
+            for fut in pending:
+                task_id = futures.pop(fut)
+                try:
+                    kind, payload, rss, pid = fut.result()
+                except KilledWorker as exc:
+                    raise faults.TaskFailed(task_id, self.retries + 1,
+                                            f"its workers died ({exc})") from None
+                self.worker_peak_rss_mb[pid] = max(rss, self.worker_peak_rss_mb.get(pid, 0))
+                if kind == "done":
+                    yield payload
+                    continue
+                budget.failed(task_id, payload.describe())
+                again = submit(by_id[task_id], budget.failures[task_id])
+                futures[again] = task_id
+                pending.add(again)
+        finally:
+            self.retried += budget.total
+            for fut in list(futures):
+                fut.cancel()
+            client.cancel([bundle])
+
+    def close(self) -> None:
+        client, cluster = self.client, self.cluster
+        self.client = self.cluster = None
+        try:
+            if client is not None:
+                client.close()
+        finally:
+            if cluster is not None:
+                try:
+                    cluster.close()
+                except Exception as exc:  # never hide the render's own outcome
+                    logger.warning("could not shut the LocalCluster down cleanly: %s", exc)
+
+
+def _build(config: Config) -> DaskExecutor:
+    p = config.executor
+    return DaskExecutor(p.address, p.workers, p.retries, p.timeout)
+
+
+PLUGIN = Plugin("dask", DaskParams, _build)
