@@ -12,7 +12,7 @@ parameter                 default    meaning
 ``prepare_capacity``      512        U_Omega of the prepare tree
 ``refine_capacity``       8          U_Omega of the sub kd-trees (paper: 4-8)
 ``rho``                   0.5        eq. 4 rho (paper: 0.5-0.75)
-``nonimage_extent``       2.0        pixel units a non-image dimension spans in the metric
+``nonimage_extent``       8.0        pixel units a non-image dimension spans in the metric
 ``dart_tries``            8          Poisson candidates per dart; then the best candidate
 ``batch_size``            64         B: darts per oracle call (B = 1 is the paper's loop)
 ``eps0``                  0.02       eq. 5 guard: |f - f~| / (f~ + eps0)

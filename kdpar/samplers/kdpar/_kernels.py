@@ -261,7 +261,8 @@ def _min_dist(lo, hi, nin, nfl, slots, pts, scale, cand, r, u, c_aniso, stop, st
 def _dart(lo, hi, aniso, nin, nfl, slots, pts, cnt, scale, prm, blo, bhi, r, aniso_vec,
           state, cand, best, u, stack):
     """Throw one dart into the box ``blo..bhi`` with radius ``r`` (eq. 2-4); the best of
-    ``tries`` candidates when all fail. Returns True if a candidate passed the test."""
+    ``tries`` candidates when all fail. Returns (passed, c_aniso); ``u`` holds the unit
+    anisotropic direction (the metric is ``|e|^2 - c_aniso (e . u)^2``)."""
     d = pts.shape[1]
     anorm = 0.0
     for j in range(d):
@@ -287,14 +288,14 @@ def _dart(lo, hi, aniso, nin, nfl, slots, pts, cnt, scale, prm, blo, bhi, r, ani
         dm = _min_dist(lo, hi, nin, nfl, slots, pts, scale, cand, r, u, c_aniso,
                        max(bestd, 0.0), stack)
         if dm >= r:
-            return True
+            return True, c_aniso
         cnt[C_REJECT] += 1
         if dm > bestd:
             bestd = dm
             best[:] = cand[:]
     cand[:] = best[:]
     cnt[C_FALLBACK] += 1
-    return False
+    return False, c_aniso
 
 
 @njit(cache=True)
@@ -307,9 +308,10 @@ def _log_metric_volume(lo, hi, scale, node):
 
 @njit(cache=True)
 def throw_darts(lo, hi, aniso, nin, nfl, slots, pts, kind, cnt, hkey, hvol, hnode, hver,
-                scale, prm, nb, seed, out_idx, fallback, dirty):
+                scale, prm, nb, seed, out_idx, rec, dirty):
     """One round of §5 with batch size ``nb``: returns the number of darts thrown; their
-    sample indices are ``out_idx[:k]`` and the touched leaves ``dirty[:cnt[C_DIRTY]]``."""
+    sample indices are ``out_idx[:k]``, the touched leaves ``dirty[:cnt[C_DIRTY]]``, and
+    ``rec[k] = (fallback, r, c_aniso, u...)`` records each dart's Poisson test."""
     d = pts.shape[1]
     state = np.empty(1, np.uint64)
     state[0] = np.uint64(seed)
@@ -326,13 +328,16 @@ def throw_darts(lo, hi, aniso, nin, nfl, slots, pts, kind, cnt, hkey, hvol, hnod
             continue                                     # lazy invalidation
         logvol = _log_metric_volume(lo, hi, scale, node)
         r = math.exp(log_poisson_radius(logvol, d, prm[P_U], prm[P_RHO]))   # eq. 2-4
-        ok = _dart(lo, hi, aniso, nin, nfl, slots, pts, cnt, scale, prm, lo[node], hi[node],
-                   r, aniso[node], state, cand, best, u, stack)
+        ok, c_aniso = _dart(lo, hi, aniso, nin, nfl, slots, pts, cnt, scale, prm, lo[node],
+                            hi[node], r, aniso[node], state, cand, best, u, stack)
         s = cnt[C_SAMPLES]
         cnt[C_SAMPLES] = s + 1
         pts[s, :] = cand[:]
         kind[s] = PENDING
-        fallback[k] = 0 if ok else 1
+        rec[k, 0] = 0.0 if ok else 1.0
+        rec[k, 1] = r
+        rec[k, 2] = c_aniso
+        rec[k, 3:] = u[:]
         out_idx[k] = s
         _add_sample(lo, hi, aniso, nin, nfl, slots, pts, cnt, scale, node, s, cap, dirty)
         k += 1

@@ -11,8 +11,11 @@ eq. 9: ``B_i = eps_i / E_total (N_T + N_Delta U_Omega) - U_Omega``. Read as the 
 samples of subspace i, it sums to N_T, but the initial samples are already spent, so the
 ``N_T - N_I`` new samples are shared in proportion to ``max(B_i, 0)`` (no subspace ends below
 its initial count), rounded by largest remainder (ties to the lower index), so the final
-real-sample count of the image is N_T exactly. A flat scene (``E_total = 0``, or every
-``B_i <= 0``) shares them by unit-cube volume.
+real-sample count of the image is N_T exactly. ``volume_share`` (beta, not in the paper)
+mixes in budgets by volume, ``(1 - beta) error share + beta volume share``, so that a subspace
+whose prepare samples all agree (eps_i = 0, which eq. 9 gives no new samples) still gets some
+and does not miss a feature that its few initial samples did not see. A flat scene
+(``E_total = 0``, or every ``B_i <= 0``) shares them by unit-cube volume.
 """
 
 from __future__ import annotations
@@ -59,7 +62,8 @@ def largest_remainder(shares: np.ndarray, total: int) -> np.ndarray:
 
 
 def subspace_budgets(errors: np.ndarray, volumes: np.ndarray, initial: np.ndarray,
-                     n_t: int, capacity: int) -> tuple[np.ndarray, np.ndarray, bool]:
+                     n_t: int, capacity: int, volume_share: float = 0.0
+                     ) -> tuple[np.ndarray, np.ndarray, bool]:
     """Final real-sample counts of the subspaces by eq. 9.
 
     Returns ``(final, raw_b, flat)``: ``final[i] >= initial[i]`` with ``final.sum() == n_t``
@@ -79,7 +83,10 @@ def subspace_budgets(errors: np.ndarray, volumes: np.ndarray, initial: np.ndarra
     else:
         raw = errors / e_total * (n_t + n_delta * capacity) - capacity   # eq. 9
     share = np.maximum(raw, 0.0)
+    vshare = np.asarray(volumes, np.float64) / float(np.sum(volumes))
     if flat or not share.sum() > 0:
         flat = True
-        share = np.asarray(volumes, np.float64)
+        share = vshare
+    elif volume_share > 0.0:
+        share = (1.0 - volume_share) * share / share.sum() + volume_share * vshare
     return initial + largest_remainder(share, new_total), raw, flat

@@ -20,10 +20,12 @@ class KdparParams(PluginParams):
     initial_fraction_max: float = Field(default=0.05, gt=0.0, le=1.0)
     min_subspaces: int = Field(default=16, ge=1)
     prepare_capacity: int = Field(default=512, ge=2, description="U_Omega of prepare")
+    budget_volume_share: float = Field(default=0.0, ge=0.0, le=1.0,
+                                       description="beta: budgets by volume mixed into eq. 9")
     # refine (section 5)
     refine_capacity: int = Field(default=8, ge=2, le=64, description="U_Omega of refine")
     rho: float = Field(default=0.5, gt=0.0, le=1.0, description="eq. 4 rho")
-    nonimage_extent: float = Field(default=2.0, gt=0.0,
+    nonimage_extent: float = Field(default=8.0, gt=0.0,
                                    description="pixel units spanned by a non-image dimension")
     dart_tries: int = Field(default=8, ge=1, le=1000)
     batch_size: int = Field(default=64, ge=1, description="B: darts per oracle call")

@@ -103,7 +103,8 @@ def prepare(config: Config, oracle: Oracle) -> Prepared:
     leaves = tree.leaves()
     vols = np.prod(tree.hi[leaves] - tree.lo[leaves], axis=1)
     initial = tree.nin[leaves, K.NSAMP].astype(np.int64)
-    final, raw, flat = subspace_budgets(tree.nfl[leaves, K.ERR], vols, initial, n_t, cap)
+    final, raw, flat = subspace_budgets(tree.nfl[leaves, K.ERR], vols, initial, n_t, cap,
+                                         p.budget_volume_share)
     budget = final - initial
     border = np.zeros(len(leaves))
     logscale = float(np.log(scale).sum())

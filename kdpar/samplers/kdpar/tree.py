@@ -165,13 +165,14 @@ class Tree:
         """Throw up to ``nb`` darts (one per highest-error leaf); returns (indices, pts)."""
         self.reserve(nb, 2 * nb + 2)
         out = np.empty(nb, np.int64)
-        fb = np.zeros(nb, np.int8)
+        rec = np.zeros((nb, 3 + self.d))
         k = K.throw_darts(self.lo, self.hi, self.aniso, self.nin, self.nfl, self.slots,
                           self.pts, self.kind, self.cnt, self.hkey, self.hvol, self.hnode,
-                          self.hver, self.scale, self.prm, nb, np.uint64(seed), out, fb,
+                          self.hver, self.scale, self.prm, nb, np.uint64(seed), out, rec,
                           self.dirty)
         idx = out[:k]
-        self.fallback[idx] = fb[:k]
+        self.fallback[idx] = rec[:k, 0].astype(np.int8)
+        self.last_darts = rec[:k]
         return idx, self.pts[idx].copy()
 
     def store(self, idx: np.ndarray, rgb: np.ndarray, aux: np.ndarray | None) -> None:
