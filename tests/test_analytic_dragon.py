@@ -22,8 +22,8 @@ def test_dragon_dof_mesh_bvh_matches_brute_force(root, tmp_path, monkeypatch):
     target = rng.uniform([-1.5, -0.5, -1.5], [1.5, 1.0, 1.5], (300, 3))
     dirs = target - orig
     dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
-    t, kind, _ = _kernels.first_hits(orig, dirs, np.inf, f.spheres, np.zeros((0, 7)),
-                                     f.quads, f.boxes, f.tris, f.bvh_b, f.bvh_i, f.meshes, 0.0)
+    mesh_only = f.prims[f.prims[:, 0] == _kernels.MESH]
+    t, kind, _ = _kernels.first_hits(orig, dirs, np.inf, mesh_only, f.tris, f.nodes, 0.0)
     tb, _ = _kernels.brute_force_triangles(orig, dirs, f.tris)
     assert np.isfinite(tb).sum() > 50
     np.testing.assert_array_equal(np.isfinite(t), np.isfinite(tb))

@@ -26,8 +26,7 @@ def flat_scene(tmp_path, objects, materials=None, **extra):
 
 def hits(flat, orig, dirs, tau=0.0):
     return _kernels.first_hits(np.ascontiguousarray(orig), np.ascontiguousarray(dirs), np.inf,
-                               flat.spheres, flat.planes, flat.quads, flat.boxes, flat.tris,
-                               flat.bvh_b, flat.bvh_i, flat.meshes, tau)
+                               flat.prims, flat.tris, flat.nodes, tau)
 
 
 def unit(v):
@@ -109,8 +108,7 @@ def test_box_face_hit_and_normal(tmp_path, axis, side):
     t, kind, idx = hits(flat, orig, unit(target - orig))
     assert (kind == _kernels.BOX).all()
     np.testing.assert_allclose(t, np.linalg.norm(target - orig, axis=1), rtol=1e-10)
-    nrm = _kernels.surface(_kernels.BOX, 0, *target[0], 0.0, flat.spheres, flat.planes,
-                           flat.quads, flat.boxes, flat.tris, flat.meshes, flat.mesh_first)[:3]
+    nrm = _kernels.surface(0, -1, *target[0], 0.0, flat.prims, flat.tris)[:3]
     want = np.zeros(3)
     want[axis] = 1.0 if side else -1.0
     np.testing.assert_array_equal(nrm, want)
@@ -124,10 +122,10 @@ def test_triangle_barycentric_hits_and_misses():
     orig = target + RNG.normal(size=(300, 3)) * 3
     d = unit(target - orig)
     for k in range(300):
-        t = _kernels.hit_triangle(*orig[k], *d[k], rows[k], 0.0, np.inf)
+        t = _kernels.hit_triangle(*orig[k], *d[k], rows, k, 0.0, np.inf)
         assert t == pytest.approx(np.linalg.norm(target[k] - orig[k]), rel=1e-9)
         out = -0.2 * v[k, 0] + 0.6 * v[k, 1] + 0.6 * v[k, 2]  # barycentric w0 < 0
-        assert _kernels.hit_triangle(*orig[k], *unit(out - orig[k]), rows[k], 0.0,
+        assert _kernels.hit_triangle(*orig[k], *unit(out - orig[k]), rows, k, 0.0,
                                      np.inf) == np.inf
 
 
@@ -139,25 +137,25 @@ def _noisy_mesh():
 
 def test_bvh_matches_brute_force_on_random_rays():
     tri = _noisy_mesh()
-    perm, nb, ni = bvh.build(tri)
+    perm, nodes = bvh.build(tri)
     rows = bvh.triangle_rows(tri[perm], np.zeros(len(tri)))
-    meshes = np.array([[0, 0.0, 0.0, 0.0]])
+    prims = np.zeros((1, _kernels.PRIM_COLUMNS))
+    prims[0, [0, 7]] = _kernels.MESH, len(tri)  # root node 0, first triangle 0
     orig = unit(RNG.normal(size=(3000, 3))) * 3
     dirs = unit(RNG.normal(size=(3000, 3)) * 0.5 - orig / 3)
     orig[:200] = RNG.normal(size=(200, 3)) * 0.1  # from inside too
-    e = np.zeros((0, 8))
-    t, kind, idx = _kernels.first_hits(orig, dirs, np.inf, e, np.zeros((0, 7)),
-                                       np.zeros((0, 16)), np.zeros((0, 10)), rows, nb, ni,
-                                       meshes, 0.0)
+    t, kind, idx = _kernels.first_hits(orig, dirs, np.inf, prims, rows, nodes, 0.0)
     tb, ib = _kernels.brute_force_triangles(orig, dirs, rows)
     assert np.isfinite(tb).sum() > 800
     np.testing.assert_array_equal(np.isfinite(t), np.isfinite(tb))
     np.testing.assert_allclose(t[np.isfinite(t)], tb[np.isfinite(tb)], rtol=1e-12)
+    assert (kind[np.isfinite(t)] == _kernels.MESH).all()
 
 
 def test_bvh_invariants():
     tri = _noisy_mesh()
-    perm, nb, ni = bvh.build(tri)
+    perm, nodes = bvh.build(tri)
+    nb, ni = nodes[:, :6], nodes[:, 6:].astype(np.int64)
     assert sorted(perm.tolist()) == list(range(len(tri)))
     lo, hi = tri[perm].min(axis=1), tri[perm].max(axis=1)
     covered = np.zeros(len(tri), int)

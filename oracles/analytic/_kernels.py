@@ -18,15 +18,16 @@ import numpy as np
 from numba import njit
 
 # -- flat array layouts (columns) ---------------------------------------------------------
-# spheres (n, 8): center xyz, radius, velocity xyz, material
-# planes (n, 7): point xyz, unit normal xyz, material
-# quads (n, 16): corner xyz, edge_u xyz, edge_v xyz, velocity xyz, material, w = n/|n|^2 xyz
-#   (n = edge_u x edge_v; w gives the parallelogram coordinates, Shirley's "in one weekend")
-# boxes (n, 10): min xyz, max xyz, velocity xyz, material
+# Few arrays on purpose: every array argument of a jitted call costs a few ns per call, and
+# the hit routines are called once per ray.
+# prims (n, 17): kind, material, velocity xyz, then by kind (from column 5):
+#   SPHERE center xyz, radius | PLANE point xyz, unit normal xyz | QUAD corner xyz,
+#   edge_u xyz, edge_v xyz, w = n/|n|^2 xyz (n = edge_u x edge_v: the parallelogram
+#   coordinates of Shirley's "in one weekend") | BOX min xyz, max xyz | MESH root node,
+#   first triangle, triangle count
 # tris (n, 13): v0 xyz, e1 = v1 - v0 xyz, e2 = v2 - v0 xyz, unit normal xyz, material
-# bvh_b (m, 6): node lo xyz, hi xyz;  bvh_i (m, 2): (left child | first triangle, count);
-#   count == 0: inner node with children left and left + 1; count > 0: a leaf
-# meshes (k, 4): root node, velocity xyz
+# nodes (m, 8): lo xyz, hi xyz, first, count; count == 0: an inner node with children
+#   first and first + 1; count > 0: a leaf of triangles first .. first + count - 1
 # materials (n, 15): kind, color rgb, color2 rgb, checker scale, exponent, diffuse rgb,
 #   radiance rgb  (kind: 0 diffuse, 1 glossy, 2 mirror, 3 emissive)
 # point lights (n, 6): position xyz, intensity rgb
@@ -34,7 +35,9 @@ from numba import njit
 # camera (24,): position xyz, forward xyz, right xyz, up xyz, tan(fov/2), aspect, aperture,
 #   focus distance, shutter open, shutter close, width, height, epsilon, background rgb
 DIFFUSE, GLOSSY, MIRROR, EMISSIVE = 0, 1, 2, 3
-MISS, SPHERE, PLANE, QUAD, BOX, TRIANGLE = -1, 0, 1, 2, 3, 4
+MISS, SPHERE, PLANE, QUAD, BOX, MESH = -1, 0, 1, 2, 3, 4
+TRIANGLE = MESH
+PRIM_COLUMNS = 17
 INF = np.inf
 STACK_SIZE = 96
 
@@ -93,24 +96,24 @@ def hit_plane(ox, oy, oz, dx, dy, dz, px, py, pz, nx, ny, nz, tmin, tmax):
 
 
 @njit(cache=True)
-def hit_quad(ox, oy, oz, dx, dy, dz, q, tmin, tmax):
-    """Parallelogram corner + a edge_u + b edge_v, a, b in [0, 1]; ``q`` a quads row
+def hit_quad(ox, oy, oz, dx, dy, dz, q, i, tmin, tmax):
+    """Parallelogram corner + a edge_u + b edge_v, a, b in [0, 1]: row ``i`` of prims ``q``
     (the ray origin already moved into the quad's rest frame)."""
-    ux, uy, uz = q[3], q[4], q[5]
-    vx, vy, vz = q[6], q[7], q[8]
+    ux, uy, uz = q[i, 8], q[i, 9], q[i, 10]
+    vx, vy, vz = q[i, 11], q[i, 12], q[i, 13]
     nx = uy * vz - uz * vy
     ny = uz * vx - ux * vz
     nz = ux * vy - uy * vx
     den = dx * nx + dy * ny + dz * nz
     if den == 0.0:
         return INF
-    t = ((q[0] - ox) * nx + (q[1] - oy) * ny + (q[2] - oz) * nz) / den
+    t = ((q[i, 5] - ox) * nx + (q[i, 6] - oy) * ny + (q[i, 7] - oz) * nz) / den
     if not (tmin < t < tmax):
         return INF
-    hx = ox + t * dx - q[0]
-    hy = oy + t * dy - q[1]
-    hz = oz + t * dz - q[2]
-    wx, wy, wz = q[13], q[14], q[15]
+    hx = ox + t * dx - q[i, 5]
+    hy = oy + t * dy - q[i, 6]
+    hz = oz + t * dz - q[i, 7]
+    wx, wy, wz = q[i, 14], q[i, 15], q[i, 16]
     # a = w . (h x v), b = w . (u x h)
     a = wx * (hy * vz - hz * vy) + wy * (hz * vx - hx * vz) + wz * (hx * vy - hy * vx)
     if a < 0.0 or a > 1.0:
@@ -149,14 +152,13 @@ def hit_box(ox, oy, oz, ix, iy, iz, lox, loy, loz, hix, hiy, hiz, tmin, tmax):
 
 
 @njit(cache=True)
-def hit_solid_box(ox, oy, oz, dx, dy, dz, b, tmin, tmax):
+def hit_solid_box(ox, oy, oz, dx, dy, dz, lox, loy, loz, hix, hiy, hiz, tmin, tmax):
     """Nearest crossing of a box's surface in (tmin, tmax): the entry, or the exit from
     inside."""
     ix = 1.0 / dx if dx != 0.0 else INF
     iy = 1.0 / dy if dy != 0.0 else INF
     iz = 1.0 / dz if dz != 0.0 else INF
-    enter, leave = hit_box(ox, oy, oz, ix, iy, iz, b[0], b[1], b[2], b[3], b[4], b[5],
-                           -INF, INF)
+    enter, leave = hit_box(ox, oy, oz, ix, iy, iz, lox, loy, loz, hix, hiy, hiz, -INF, INF)
     if enter > leave:
         return INF
     if tmin < enter < tmax:
@@ -167,10 +169,10 @@ def hit_solid_box(ox, oy, oz, dx, dy, dz, b, tmin, tmax):
 
 
 @njit(cache=True)
-def hit_triangle(ox, oy, oz, dx, dy, dz, tr, tmin, tmax):
-    """Moeller-Trumbore; ``tr`` a tris row."""
-    e1x, e1y, e1z = tr[3], tr[4], tr[5]
-    e2x, e2y, e2z = tr[6], tr[7], tr[8]
+def hit_triangle(ox, oy, oz, dx, dy, dz, tr, k, tmin, tmax):
+    """Moeller-Trumbore on row ``k`` of tris ``tr``."""
+    e1x, e1y, e1z = tr[k, 3], tr[k, 4], tr[k, 5]
+    e2x, e2y, e2z = tr[k, 6], tr[k, 7], tr[k, 8]
     px = dy * e2z - dz * e2y
     py = dz * e2x - dx * e2z
     pz = dx * e2y - dy * e2x
@@ -178,9 +180,9 @@ def hit_triangle(ox, oy, oz, dx, dy, dz, tr, tmin, tmax):
     if det == 0.0:
         return INF
     inv = 1.0 / det
-    sx = ox - tr[0]
-    sy = oy - tr[1]
-    sz = oz - tr[2]
+    sx = ox - tr[k, 0]
+    sy = oy - tr[k, 1]
+    sz = oz - tr[k, 2]
     u = (sx * px + sy * py + sz * pz) * inv
     if u < 0.0 or u > 1.0:
         return INF
@@ -197,15 +199,15 @@ def hit_triangle(ox, oy, oz, dx, dy, dz, tr, tmin, tmax):
 
 
 @njit(cache=True)
-def bvh_hit(ox, oy, oz, dx, dy, dz, root, tris, bvh_b, bvh_i, tmin, tmax, any_hit, stack):
+def bvh_hit(ox, oy, oz, dx, dy, dz, root, tris, nodes, tmin, tmax, any_hit, stack):
     """Closest (or any) triangle hit below BVH node ``root``: (t, triangle) or (inf, -1)."""
     ix = 1.0 / dx if dx != 0.0 else INF
     iy = 1.0 / dy if dy != 0.0 else INF
     iz = 1.0 / dz if dz != 0.0 else INF
     best = tmax
     best_tri = -1
-    b = bvh_b[root]
-    enter, leave = hit_box(ox, oy, oz, ix, iy, iz, b[0], b[1], b[2], b[3], b[4], b[5],
+    enter, leave = hit_box(ox, oy, oz, ix, iy, iz, nodes[root, 0], nodes[root, 1],
+                           nodes[root, 2], nodes[root, 3], nodes[root, 4], nodes[root, 5],
                            tmin, best)
     if enter > leave:
         return INF, -1
@@ -215,11 +217,11 @@ def bvh_hit(ox, oy, oz, dx, dy, dz, root, tris, bvh_b, bvh_i, tmin, tmax, any_hi
     while sp > 0:
         sp -= 1
         node = stack[sp]
-        count = bvh_i[node, 1]
-        first = bvh_i[node, 0]
+        count = int(nodes[node, 7])
+        first = int(nodes[node, 6])
         if count > 0:
             for k in range(first, first + count):
-                t = hit_triangle(ox, oy, oz, dx, dy, dz, tris[k], tmin, best)
+                t = hit_triangle(ox, oy, oz, dx, dy, dz, tris, k, tmin, best)
                 if t < best:
                     best = t
                     best_tri = k
@@ -228,11 +230,11 @@ def bvh_hit(ox, oy, oz, dx, dy, dz, root, tris, bvh_b, bvh_i, tmin, tmax, any_hi
             continue
         left = first
         right = first + 1
-        bl = bvh_b[left]
-        el, ll = hit_box(ox, oy, oz, ix, iy, iz, bl[0], bl[1], bl[2], bl[3], bl[4], bl[5],
+        el, ll = hit_box(ox, oy, oz, ix, iy, iz, nodes[left, 0], nodes[left, 1],
+                         nodes[left, 2], nodes[left, 3], nodes[left, 4], nodes[left, 5],
                          tmin, best)
-        br = bvh_b[right]
-        er, lr = hit_box(ox, oy, oz, ix, iy, iz, br[0], br[1], br[2], br[3], br[4], br[5],
+        er, lr = hit_box(ox, oy, oz, ix, iy, iz, nodes[right, 0], nodes[right, 1],
+                         nodes[right, 2], nodes[right, 3], nodes[right, 4], nodes[right, 5],
                          tmin, best)
         hl = el <= ll
         hr = er <= lr
@@ -257,99 +259,76 @@ def bvh_hit(ox, oy, oz, dx, dy, dz, root, tris, bvh_b, bvh_i, tmin, tmax, any_hi
 
 
 @njit(cache=True)
-def closest_hit(ox, oy, oz, dx, dy, dz, tau, tmin, tmax, spheres, planes, quads, boxes,
-                tris, bvh_b, bvh_i, meshes, any_hit, stack):
-    """The nearest hit in (tmin, tmax) at scene time ``tau``: (t, kind, index).
+def closest_hit(ox, oy, oz, dx, dy, dz, tau, tmin, tmax, prims, tris, nodes, any_hit, stack):
+    """The nearest hit in (tmin, tmax) at scene time ``tau``: (t, prim, triangle).
 
-    ``index`` is the object's row (for a triangle: the triangle's row, and the mesh is
-    found from it by the caller). With ``any_hit`` it returns the first hit found.
+    ``prim`` is the primitive's row (-1 on a miss), ``triangle`` the triangle's row for a
+    mesh (else -1). With ``any_hit`` it returns the first hit found.
     """
     best = tmax
-    kind = MISS
-    idx = -1
-    for i in range(spheres.shape[0]):
-        s = spheres[i]
-        t = hit_sphere(ox, oy, oz, dx, dy, dz, s[0] + s[4] * tau, s[1] + s[5] * tau,
-                       s[2] + s[6] * tau, s[3], tmin, best)
+    hit = -1
+    tri = -1
+    for i in range(prims.shape[0]):
+        kind = prims[i, 0]
+        # the ray origin in the primitive's rest frame at time tau
+        mx = ox - prims[i, 2] * tau
+        my = oy - prims[i, 3] * tau
+        mz = oz - prims[i, 4] * tau
+        k = -1
+        if kind == SPHERE:
+            t = hit_sphere(mx, my, mz, dx, dy, dz, prims[i, 5], prims[i, 6], prims[i, 7],
+                           prims[i, 8], tmin, best)
+        elif kind == PLANE:
+            t = hit_plane(mx, my, mz, dx, dy, dz, prims[i, 5], prims[i, 6], prims[i, 7],
+                          prims[i, 8], prims[i, 9], prims[i, 10], tmin, best)
+        elif kind == QUAD:
+            t = hit_quad(mx, my, mz, dx, dy, dz, prims, i, tmin, best)
+        elif kind == BOX:
+            t = hit_solid_box(mx, my, mz, dx, dy, dz, prims[i, 5], prims[i, 6], prims[i, 7],
+                              prims[i, 8], prims[i, 9], prims[i, 10], tmin, best)
+        else:
+            t, k = bvh_hit(mx, my, mz, dx, dy, dz, int(prims[i, 5]), tris, nodes, tmin, best,
+                           any_hit, stack)
         if t < best:
-            best, kind, idx = t, SPHERE, i
+            best = t
+            hit = i
+            tri = k
             if any_hit:
-                return best, kind, idx
-    for i in range(planes.shape[0]):
-        p = planes[i]
-        t = hit_plane(ox, oy, oz, dx, dy, dz, p[0], p[1], p[2], p[3], p[4], p[5], tmin, best)
-        if t < best:
-            best, kind, idx = t, PLANE, i
-            if any_hit:
-                return best, kind, idx
-    for i in range(quads.shape[0]):
-        q = quads[i]
-        t = hit_quad(ox - q[9] * tau, oy - q[10] * tau, oz - q[11] * tau, dx, dy, dz, q,
-                     tmin, best)
-        if t < best:
-            best, kind, idx = t, QUAD, i
-            if any_hit:
-                return best, kind, idx
-    for i in range(boxes.shape[0]):
-        b = boxes[i]
-        t = hit_solid_box(ox - b[6] * tau, oy - b[7] * tau, oz - b[8] * tau, dx, dy, dz, b,
-                          tmin, best)
-        if t < best:
-            best, kind, idx = t, BOX, i
-            if any_hit:
-                return best, kind, idx
-    for i in range(meshes.shape[0]):
-        m = meshes[i]
-        t, k = bvh_hit(ox - m[1] * tau, oy - m[2] * tau, oz - m[3] * tau, dx, dy, dz,
-                       int(m[0]), tris, bvh_b, bvh_i, tmin, best, any_hit, stack)
-        if t < best:
-            best, kind, idx = t, TRIANGLE, k
-            if any_hit:
-                return best, kind, idx
-    return best, kind, idx
+                return best, hit, tri
+    return best, hit, tri
 
 
 @njit(cache=True)
-def _mesh_of(tri, mesh_first):
-    """The mesh owning triangle ``tri`` (``mesh_first`` ascending first-triangle rows)."""
-    m = 0
-    for i in range(mesh_first.shape[0]):
-        if mesh_first[i] <= tri:
-            m = i
-    return m
-
-
-@njit(cache=True)
-def surface(kind, idx, px, py, pz, tau, spheres, planes, quads, boxes, tris, meshes,
-            mesh_first):
+def surface(prim, tri, px, py, pz, tau, prims, tris):
     """Geometric normal (not yet facing the ray), material and velocity at a hit."""
+    kind = prims[prim, 0]
+    mat = int(prims[prim, 1])
+    vx, vy, vz = prims[prim, 2], prims[prim, 3], prims[prim, 4]
+    # the hit point in the primitive's rest frame
+    lx = px - vx * tau
+    ly = py - vy * tau
+    lz = pz - vz * tau
     if kind == SPHERE:
-        s = spheres[idx]
-        nx = (px - s[0] - s[4] * tau) / s[3]
-        ny = (py - s[1] - s[5] * tau) / s[3]
-        nz = (pz - s[2] - s[6] * tau) / s[3]
-        return nx, ny, nz, int(s[7]), s[4], s[5], s[6]
+        r = prims[prim, 8]
+        return ((lx - prims[prim, 5]) / r, (ly - prims[prim, 6]) / r,
+                (lz - prims[prim, 7]) / r, mat, vx, vy, vz)
     if kind == PLANE:
-        p = planes[idx]
-        return p[3], p[4], p[5], int(p[6]), 0.0, 0.0, 0.0
+        return prims[prim, 8], prims[prim, 9], prims[prim, 10], mat, vx, vy, vz
     if kind == QUAD:
-        q = quads[idx]
-        nx = q[4] * q[8] - q[5] * q[7]
-        ny = q[5] * q[6] - q[3] * q[8]
-        nz = q[3] * q[7] - q[4] * q[6]
+        ux, uy, uz = prims[prim, 8], prims[prim, 9], prims[prim, 10]
+        ex, ey, ez = prims[prim, 11], prims[prim, 12], prims[prim, 13]
+        nx = uy * ez - uz * ey
+        ny = uz * ex - ux * ez
+        nz = ux * ey - uy * ex
         inv = 1.0 / math.sqrt(nx * nx + ny * ny + nz * nz)
-        return nx * inv, ny * inv, nz * inv, int(q[12]), q[9], q[10], q[11]
+        return nx * inv, ny * inv, nz * inv, mat, vx, vy, vz
     if kind == BOX:
-        b = boxes[idx]
-        lx = px - b[6] * tau
-        ly = py - b[7] * tau
-        lz = pz - b[8] * tau
         # the face the point is nearest to, relative to the box's size
         best = INF
         nx = ny = nz = 0.0
         for a in range(3):
-            lo = b[a]
-            hi = b[a + 3]
+            lo = prims[prim, 5 + a]
+            hi = prims[prim, 8 + a]
             c = lx if a == 0 else (ly if a == 1 else lz)
             ext = hi - lo
             d0 = abs(c - lo) / ext
@@ -362,10 +341,8 @@ def surface(kind, idx, px, py, pz, tau, spheres, planes, quads, boxes, tris, mes
                 best = d1
                 nx, ny, nz = (1.0 if a == 0 else 0.0), (1.0 if a == 1 else 0.0), \
                     (1.0 if a == 2 else 0.0)
-        return nx, ny, nz, int(b[9]), b[6], b[7], b[8]
-    tr = tris[idx]
-    m = meshes[_mesh_of(idx, mesh_first)]
-    return tr[9], tr[10], tr[11], int(tr[12]), m[1], m[2], m[3]
+        return nx, ny, nz, mat, vx, vy, vz
+    return tris[tri, 9], tris[tri, 10], tris[tri, 11], mat, vx, vy, vz
 
 
 @njit(cache=True)
@@ -406,9 +383,8 @@ def brdf(mat, kd_r, kd_g, kd_b, nx, ny, nz, wox, woy, woz, wix, wiy, wiz):
 
 
 @njit(cache=True)
-def trace_batch(points, cols, cam, spheres, planes, quads, boxes, tris, bvh_b, bvh_i,
-                meshes, mesh_first, materials, point_lights, area_lights, max_depth,
-                want_aux):
+def trace_batch(points, cols, cam, prims, tris, nodes, materials, point_lights, area_lights,
+                max_depth, want_aux):
     """Radiance (n, 3), depth (n,) and velocity (n, 3) of every sample point.
 
     ``cols`` gives the column of x, y, t, lens_u, lens_v, light_u, light_v in ``points``
@@ -455,10 +431,9 @@ def trace_batch(points, cols, cam, spheres, planes, quads, boxes, tris, bvh_b, b
         lr = lg = lb = 0.0
         tr_ = tg = tb = 1.0
         for bounce in range(max_depth + 1):
-            t, kind, idx = closest_hit(ox, oy, oz, dx, dy, dz, tau, 0.0, INF, spheres,
-                                       planes, quads, boxes, tris, bvh_b, bvh_i, meshes,
-                                       False, stack)
-            if kind == MISS:
+            t, prim, tri = closest_hit(ox, oy, oz, dx, dy, dz, tau, 0.0, INF, prims, tris,
+                                       nodes, False, stack)
+            if prim < 0:
                 lr += tr_ * bg_r
                 lg += tg * bg_g
                 lb += tb * bg_b
@@ -466,8 +441,7 @@ def trace_batch(points, cols, cam, spheres, planes, quads, boxes, tris, bvh_b, b
             px = ox + t * dx
             py = oy + t * dy
             pz = oz + t * dz
-            nx, ny, nz, mi, vx, vy, vz = surface(kind, idx, px, py, pz, tau, spheres, planes,
-                                                 quads, boxes, tris, meshes, mesh_first)
+            nx, ny, nz, mi, vx, vy, vz = surface(prim, tri, px, py, pz, tau, prims, tris)
             if bounce == 0 and want_aux:
                 depth[i] = t
                 if ct >= 0:
@@ -527,10 +501,9 @@ def trace_batch(points, cols, cam, spheres, planes, quads, boxes, tris, bvh_b, b
                 cos_s = wix * nx + wiy * ny + wiz * nz
                 if cos_s <= 0.0:
                     continue
-                ts, ks, _ = closest_hit(sox, soy, soz, wix, wiy, wiz, tau, 0.0, dist - eps,
-                                        spheres, planes, quads, boxes, tris, bvh_b, bvh_i,
-                                        meshes, True, stack)
-                if ks != MISS:
+                _, blocker, _ = closest_hit(sox, soy, soz, wix, wiy, wiz, tau, 0.0, dist - eps,
+                                            prims, tris, nodes, True, stack)
+                if blocker >= 0:
                     continue
                 f0, f1, f2 = brdf(mat, kr, kg, kb, nx, ny, nz, -dx, -dy, -dz, wix, wiy, wiz)
                 g = cos_s / d2  # point light: E = I cos(theta) / r^2
@@ -554,10 +527,9 @@ def trace_batch(points, cols, cam, spheres, planes, quads, boxes, tris, bvh_b, b
                     cos_l = -(wix * al[12] + wiy * al[13] + wiz * al[14])
                     if cos_s <= 0.0 or cos_l <= 0.0:
                         continue
-                    ts, ks, _ = closest_hit(sox, soy, soz, wix, wiy, wiz, tau, 0.0,
-                                            dist - eps, spheres, planes, quads, boxes, tris,
-                                            bvh_b, bvh_i, meshes, True, stack)
-                    if ks != MISS:
+                    _, blocker, _ = closest_hit(sox, soy, soz, wix, wiy, wiz, tau, 0.0,
+                                                dist - eps, prims, tris, nodes, True, stack)
+                    if blocker >= 0:
                         continue
                     f0, f1, f2 = brdf(mat, kr, kg, kb, nx, ny, nz, -dx, -dy, -dz,
                                       wix, wiy, wiz)
@@ -577,22 +549,22 @@ def trace_batch(points, cols, cam, spheres, planes, quads, boxes, tris, bvh_b, b
 
 
 @njit(cache=True)
-def first_hits(orig, dirs, tmax, spheres, planes, quads, boxes, tris, bvh_b, bvh_i, meshes,
-               tau):
-    """Nearest hit distance and kind of each ray (tests, benchmarks)."""
+def first_hits(orig, dirs, tmax, prims, tris, nodes, tau):
+    """Nearest hit of each ray (tests, benchmarks): distance, kind (MISS, SPHERE, ...,
+    MESH) and the primitive's row (for a mesh: the triangle's row)."""
     n = orig.shape[0]
     ts = np.full(n, np.inf)
     kinds = np.full(n, MISS, np.int64)
     idxs = np.full(n, -1, np.int64)
     stack = np.empty(STACK_SIZE, np.int64)
     for i in range(n):
-        t, k, j = closest_hit(orig[i, 0], orig[i, 1], orig[i, 2], dirs[i, 0], dirs[i, 1],
-                              dirs[i, 2], tau, 0.0, tmax, spheres, planes, quads, boxes,
-                              tris, bvh_b, bvh_i, meshes, False, stack)
-        if k != MISS:
+        t, prim, tri = closest_hit(orig[i, 0], orig[i, 1], orig[i, 2], dirs[i, 0],
+                                   dirs[i, 1], dirs[i, 2], tau, 0.0, tmax, prims, tris,
+                                   nodes, False, stack)
+        if prim >= 0:
             ts[i] = t
-            kinds[i] = k
-            idxs[i] = j
+            kinds[i] = int(prims[prim, 0])
+            idxs[i] = tri if tri >= 0 else prim
     return ts, kinds, idxs
 
 
@@ -606,7 +578,7 @@ def brute_force_triangles(orig, dirs, tris):
         best = INF
         for k in range(tris.shape[0]):
             t = hit_triangle(orig[i, 0], orig[i, 1], orig[i, 2], dirs[i, 0], dirs[i, 1],
-                             dirs[i, 2], tris[k], 0.0, best)
+                             dirs[i, 2], tris, k, 0.0, best)
             if t < best:
                 best = t
                 idxs[i] = k
@@ -619,8 +591,8 @@ def brute_force_triangles(orig, dirs, tris):
 def build_bvh(lo, hi, leaf_size, n_bins):
     """Binned-SAH BVH over boxes ``lo``/``hi`` (n, 3).
 
-    Returns (perm, node_b (m, 6), node_i (m, 2)): node 0 is the root; an inner node has
-    count 0 and children ``left, left + 1``; a leaf covers ``perm[first:first + count]``.
+    Returns (perm, nodes (m, 8) in the layout above): node 0 is the root; an inner node has
+    count 0 and children ``first, first + 1``; a leaf covers ``perm[first:first + count]``.
     """
     n = lo.shape[0]
     cen = 0.5 * (lo + hi)
@@ -758,19 +730,23 @@ def build_bvh(lo, hi, leaf_size, n_bins):
         todo[sp] = left
         todo[sp + 1] = left + 1
         sp += 2
-    return perm, node_b[:n_nodes].copy(), node_i[:n_nodes].copy()
+    nodes = np.empty((n_nodes, 8))
+    nodes[:, :6] = node_b[:n_nodes]
+    nodes[:, 6] = node_i[:n_nodes, 0]
+    nodes[:, 7] = node_i[:n_nodes, 1]
+    return perm, nodes
 
 
 @njit(cache=True)
-def bvh_depth(node_i):
+def bvh_depth(nodes):
     """Maximum depth of a BVH (root depth 1), to check the traversal stack suffices."""
-    m = node_i.shape[0]
+    m = nodes.shape[0]
     d = np.zeros(m, np.int64)
     d[0] = 1
     best = 1
     for k in range(m):
-        if node_i[k, 1] == 0:
-            c = node_i[k, 0]
+        if nodes[k, 7] == 0:
+            c = int(nodes[k, 6])
             d[c] = d[k] + 1
             d[c + 1] = d[k] + 1
             if d[k] + 1 > best:

@@ -28,41 +28,37 @@ def triangle_rows(tri: np.ndarray, material: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(np.hstack([v0, e1, e2, n, material[:, None]]))
 
 
-def build(tri: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """BVH over triangles ``(n, 3, 3)``: (perm, node boxes (m, 6), node ints (m, 2))."""
+def build(tri: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """BVH over triangles ``(n, 3, 3)``: (perm, nodes (m, 8))."""
     tri = np.asarray(tri, dtype=np.float64)
     lo = np.ascontiguousarray(tri.min(axis=1))
     hi = np.ascontiguousarray(tri.max(axis=1))
-    perm, nb, ni = _kernels.build_bvh(lo, hi, LEAF_SIZE, N_BINS)
-    depth = _kernels.bvh_depth(ni)
+    perm, nodes = _kernels.build_bvh(lo, hi, LEAF_SIZE, N_BINS)
+    depth = _kernels.bvh_depth(nodes)
     if depth + 2 > _kernels.STACK_SIZE:
         raise RuntimeError(f"BVH depth {depth} exceeds the traversal stack")
-    return perm, nb, ni
+    return perm, nodes
 
 
-def build_scene_bvh(blocks: list[np.ndarray], mats: list[np.ndarray],
-                    velocities: list[list[float]]):
-    """Concatenated triangles, BVH nodes, mesh rows (root, velocity) and first triangles."""
-    tris, nbs, nis, meshes, firsts = [], [], [], [], []
+def build_scene_bvh(blocks: list[np.ndarray], mats: list[np.ndarray]):
+    """Concatenated triangle rows and BVH nodes of the meshes ``blocks`` (each (n, 3, 3)),
+    and each mesh's (root node, first triangle, triangle count)."""
+    tris, all_nodes, spans = [], [], []
     n_tri = 0
     n_node = 0
-    for tri, mat, vel in zip(blocks, mats, velocities, strict=True):
-        perm, nb, ni = build(tri)
+    for tri, mat in zip(blocks, mats, strict=True):
+        perm, nodes = build(tri)
         rows = triangle_rows(tri[perm], mat[perm])
-        ni = ni.copy()
-        inner = ni[:, 1] == 0
-        ni[inner, 0] += n_node
-        ni[~inner, 0] += n_tri
+        nodes = nodes.copy()
+        inner = nodes[:, 7] == 0
+        nodes[inner, 6] += n_node
+        nodes[~inner, 6] += n_tri
         tris.append(rows)
-        nbs.append(nb)
-        nis.append(ni)
-        meshes.append([n_node, *vel])
-        firsts.append(n_tri)
+        all_nodes.append(nodes)
+        spans.append((n_node, n_tri, len(rows)))
         n_tri += len(rows)
-        n_node += len(nb)
+        n_node += len(nodes)
     if not tris:
-        return (np.zeros((0, 13)), np.zeros((1, 6)), np.zeros((1, 2), np.int64),
-                np.zeros((0, 4)), np.zeros(0, np.int64))
-    return (np.ascontiguousarray(np.vstack(tris)), np.ascontiguousarray(np.vstack(nbs)),
-            np.ascontiguousarray(np.vstack(nis)), np.array(meshes, dtype=np.float64),
-            np.array(firsts, dtype=np.int64))
+        return np.zeros((0, 13)), np.zeros((1, 8)), spans
+    return (np.ascontiguousarray(np.vstack(tris)), np.ascontiguousarray(np.vstack(all_nodes)),
+            spans)

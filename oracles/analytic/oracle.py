@@ -159,9 +159,8 @@ class AnalyticOracle:
                              f"got {points.shape}")
         f = self.flat
         rgb, depth, vel = _kernels.trace_batch(
-            points, self._cols, f.camera, f.spheres, f.planes, f.quads, f.boxes, f.tris,
-            f.bvh_b, f.bvh_i, f.meshes, f.mesh_first, f.materials, f.point_lights,
-            f.area_lights, self.params.max_depth, bool(want_aux))
+            points, self._cols, f.camera, f.prims, f.tris, f.nodes, f.materials,
+            f.point_lights, f.area_lights, self.params.max_depth, bool(want_aux))
         if want_aux:
             return OracleResult(rgb, depth, vel)
         return OracleResult(rgb)

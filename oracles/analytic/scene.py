@@ -42,6 +42,7 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from kdpar.errors import UserError
+from oracles.analytic import _kernels
 
 NonNeg = Annotated[float, Field(ge=0)]
 Vec3 = tuple[float, float, float]
@@ -364,25 +365,14 @@ class FlatScene:
     """The scene as the flat arrays of :mod:`oracles.analytic._kernels`."""
 
     camera: np.ndarray
-    spheres: np.ndarray
-    planes: np.ndarray
-    quads: np.ndarray
-    boxes: np.ndarray
+    prims: np.ndarray
     tris: np.ndarray
-    bvh_b: np.ndarray
-    bvh_i: np.ndarray
-    meshes: np.ndarray
-    mesh_first: np.ndarray
+    nodes: np.ndarray
     materials: np.ndarray
     point_lights: np.ndarray
     area_lights: np.ndarray
     dimensions: tuple[str, ...]
     files: list[Path] = field(default_factory=list)
-
-    def kernel_args(self) -> tuple:
-        return (self.camera, self.spheres, self.planes, self.quads, self.boxes, self.tris,
-                self.bvh_b, self.bvh_i, self.meshes, self.mesh_first, self.materials,
-                self.point_lights, self.area_lights)
 
 
 def camera_frame(cam: Camera) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -429,6 +419,11 @@ def _material_row(m) -> list[float]:
     return row
 
 
+def _prim(kind: int, material: int, velocity, *values: float) -> list[float]:
+    row = [float(kind), float(material), *velocity, *values]
+    return row + [0.0] * (_kernels.PRIM_COLUMNS - len(row))
+
+
 def flatten(scene: SceneModel, path: Path, width: int, height: int,
             mesh_loader) -> FlatScene:
     """The flat arrays of ``scene``; ``mesh_loader(obj, index)`` returns a mesh object's
@@ -439,35 +434,39 @@ def flatten(scene: SceneModel, path: Path, width: int, height: int,
     mats = np.array([_material_row(scene.materials[k]) for k in names],
                     dtype=np.float64).reshape(-1, 15)
     mid = {k: i for i, k in enumerate(names)}
-    spheres, planes, quads, boxes = [], [], [], []
-    tri_blocks, tri_mats, mesh_rows, files = [], [], [], []
+    prims: list[list[float]] = []
+    mesh_rows, tri_blocks, tri_mats, files = [], [], [], []
     extent = 1.0
     for i, o in enumerate(scene.objects):
         m = mid[o.material]
         if isinstance(o, Sphere):
-            spheres.append([*o.center, o.radius, *o.velocity, m])
+            prims.append(_prim(_kernels.SPHERE, m, o.velocity, *o.center, o.radius))
             extent = max(extent, _norm(o.center) + o.radius)
         elif isinstance(o, Plane):
             n = np.asarray(o.normal, float)
-            planes.append([*o.point, *(n / np.linalg.norm(n)), m])
+            prims.append(_prim(_kernels.PLANE, m, (0.0, 0.0, 0.0), *o.point,
+                               *(n / np.linalg.norm(n))))
             extent = max(extent, _norm(o.point))
         elif isinstance(o, Quad):
             n = np.cross(o.edge_u, o.edge_v)
             w = n / np.dot(n, n)
-            quads.append([*o.corner, *o.edge_u, *o.edge_v, *o.velocity, m, *w])
+            prims.append(_prim(_kernels.QUAD, m, o.velocity, *o.corner, *o.edge_u, *o.edge_v,
+                               *w))
             extent = max(extent, _norm(o.corner) + _norm(o.edge_u) + _norm(o.edge_v))
         elif isinstance(o, Box):
-            boxes.append([*o.min, *o.max, *o.velocity, m])
+            prims.append(_prim(_kernels.BOX, m, o.velocity, *o.min, *o.max))
             extent = max(extent, _norm(o.min), _norm(o.max))
         else:
             tri, file = mesh_loader(o, i)
             tri_blocks.append(tri)
             tri_mats.append(np.full(len(tri), m, dtype=np.float64))
-            mesh_rows.append(list(o.velocity))
             files.append(file)
+            mesh_rows.append(len(prims))
+            prims.append(_prim(_kernels.MESH, m, o.velocity))
             extent = max(extent, float(np.abs(tri).max()))
-    tris, bvh_b, bvh_i, meshes, mesh_first = bvh_mod.build_scene_bvh(tri_blocks, tri_mats,
-                                                                    mesh_rows)
+    tris, nodes, spans = bvh_mod.build_scene_bvh(tri_blocks, tri_mats)
+    for row, (root, first, count) in zip(mesh_rows, spans, strict=True):
+        prims[row][5:8] = [float(root), float(first), float(count)]
     pls = [[*lt.position, *lt.intensity] for lt in scene.lights if isinstance(lt, PointLight)]
     als = []
     for lt in scene.lights:
@@ -475,14 +474,13 @@ def flatten(scene: SceneModel, path: Path, width: int, height: int,
             n = np.cross(lt.edge_u, lt.edge_v)
             area = float(np.linalg.norm(n))
             als.append([*lt.corner, *lt.edge_u, *lt.edge_v, *lt.radiance, *(n / area), area])
-    eps = 1e-7 * extent * 10.0
+    # self-intersection offset along the normal, relative to the scene's size
+    eps = 1e-6 * extent
 
     def arr(rows, k):
-        return np.array(rows, dtype=np.float64).reshape(-1, k)
+        return np.ascontiguousarray(np.array(rows, dtype=np.float64).reshape(-1, k))
 
     return FlatScene(
-        camera=camera_array(scene, width, height, eps), spheres=arr(spheres, 8),
-        planes=arr(planes, 7), quads=arr(quads, 16), boxes=arr(boxes, 10), tris=tris,
-        bvh_b=bvh_b, bvh_i=bvh_i, meshes=meshes, mesh_first=mesh_first, materials=mats,
-        point_lights=arr(pls, 6), area_lights=arr(als, 16),
-        dimensions=dimensions_of(scene), files=files)
+        camera=camera_array(scene, width, height, eps), prims=arr(prims, _kernels.PRIM_COLUMNS),
+        tris=tris, nodes=nodes, materials=mats, point_lights=arr(pls, 6),
+        area_lights=arr(als, 16), dimensions=dimensions_of(scene), files=files)
