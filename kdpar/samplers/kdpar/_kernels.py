@@ -216,7 +216,9 @@ def _min_dist(lo, hi, nin, nfl, slots, pts, scale, cand, r, u, c_aniso, stop, st
     within ``r`` (``r`` if none is closer); returns early below ``stop``."""
     d = pts.shape[1]
     best = r
-    r2 = r * r
+    # the stretched metric shortens distances along u by up to 1 / s = sqrt(1 - c_aniso):
+    # boxes are pruned with the Euclidean radius r * s
+    r2 = r * r / (1.0 - c_aniso) if c_aniso < 1.0 else math.inf
     top = 0
     stack[0] = 0
     top = 1

@@ -1,0 +1,166 @@
+"""kdpar end to end on the closed-form oracle: exact sample counts, determinism, exact
+integration of constants and linear functions, grooves, outliers, and error against Sobol."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial import cKDTree
+
+from kdpar import worker
+from kdpar.config import load_config
+from kdpar.film import combine
+from kdpar.render import render
+from kdpar.samplers.kdpar import _kernels as K
+from kdpar.samplers.kdpar.reconstruct import find_outliers
+from kdpar.samplers.kdpar.refine import refine
+
+ROOT = "configs/functions"
+
+
+def cfg(root, name, *sets, seed=0):
+    over = [("sampler.type", "kdpar"), *sets]
+    return load_config(root / ROOT / f"{name}.yaml", over, seed=seed)
+
+
+def test_total_samples_exact_and_stats(root):
+    c = cfg(root, "moving_edge", ("image.width", 40), ("image.height", 24), ("samples.spp", 3))
+    r = render(c)
+    s = r.stats
+    assert s["samples"] == c.total_samples == 40 * 24 * 3
+    assert s["oracle_evaluations"] == c.total_samples
+    assert r.aovs["spp"].sum() == c.total_samples
+    ss = s["sampler_stats"]
+    assert ss["N_Delta"] >= 8 and ss["real_samples"] == c.total_samples
+    assert 0.01 <= ss["N_I_over_N_T"] <= 0.05
+    assert ss["budgets"]["min"] <= ss["budgets"]["median"] <= ss["budgets"]["max"]
+    assert ss["leaves"] == c.total_samples          # one sample per leaf after the split
+    assert ss["fake_samples"] > 0 and ss["max_depth"] > 0
+    for key in ("prepare", "refine", "reconstruct"):
+        assert ss["stages_s"][key] >= 0
+    assert {"error", "subspace"} <= set(r.aovs)
+    assert r.aovs["subspace"].max() == ss["N_Delta"] - 1
+
+
+def test_bit_identical_and_order_independent(root):
+    c = cfg(root, "defocused_edge", ("image.width", 32), ("image.height", 32))
+    a = render(c).image
+    b = render(c).image
+    assert np.array_equal(a, b)
+    oracle, sampler = worker.build_oracle(c), worker.build_sampler(c)
+    plan = sampler.plan(c, oracle)
+    backwards = [sampler.run_task(c, t, oracle) for t in reversed(plan.tasks)]
+    img = combine(32, 32, backwards).image()
+    assert np.array_equal(img, a)
+    other = render(cfg(root, "defocused_edge", ("image.width", 32), ("image.height", 32),
+                       seed=1)).image
+    assert not np.array_equal(other, a)
+
+
+@pytest.mark.parametrize("name", ["edge", "moving_edge", "defocused_edge"])
+def test_constant_integrated_exactly(root, name):
+    c = cfg(root, name, ("image.width", 24), ("image.height", 20), ("samples.spp", 4),
+            ("oracle.inside", [0.3, 0.6, 0.9]), ("oracle.outside", [0.3, 0.6, 0.9]))
+    r = render(c)
+    # each pixel's weights sum to 1 over all subspaces: no double counting, no holes
+    assert np.abs(r.film.channels["weight"] - 1.0).max() < 1e-12
+    assert np.abs(r.image - np.array([0.3, 0.6, 0.9])).max() < 1e-12
+    assert r.stats["sampler_stats"]["outliers_removed"] == 0
+
+
+def test_linear_integrated_exactly_when_leaves_lie_in_pixels():
+    # eq. 10 with leaves inside pixels whose value is the function at the leaf centroid
+    w, h, d, n = 5, 4, 3, 3
+    f = lambda p: 0.2 + 0.7 * p[..., 0] - 0.3 * p[..., 1] + 0.5 * p[..., 2]  # noqa: E731
+    g = (np.arange(w * n) / (w * n), np.arange(h * n) / (h * n), np.arange(2) / 2)
+    lo = np.stack(np.meshgrid(*g, indexing="ij"), -1).reshape(-1, d)
+    hi = lo + np.array([1 / (w * n), 1 / (h * n), 0.5])
+    val = f(0.5 * (lo + hi))
+    value = np.repeat(val[:, None], 3, axis=1)
+    rgb = np.zeros((h, w, 3))
+    wt = np.zeros((h, w))
+    er = np.zeros((h, w))
+    leaves = np.arange(len(lo))
+    K.accumulate(lo, hi, leaves, value, np.zeros(len(lo)), np.zeros(d), np.ones(d), w, h, 0, 0,
+                 np.zeros((len(lo), 2)), np.zeros(len(lo)), -1, 0, rgb, wt, er)
+    cx = (np.arange(w) + 0.5) / w
+    cy = (np.arange(h) + 0.5) / h
+    exact = 0.2 + 0.7 * cx[None, :] - 0.3 * cy[:, None] + 0.5 * 0.5
+    assert np.abs(wt - 1).max() < 1e-12
+    assert np.abs(rgb[..., 0] / wt - exact).max() < 1e-12
+
+
+def test_outliers_fireflies_removed_smooth_left_alone():
+    rng = np.random.default_rng(0)
+    pts = rng.random((4000, 2)) * 64
+    smooth = 0.2 + 0.8 * np.exp(-((pts - 32) ** 2).sum(axis=1) / (2 * 10.0 ** 2))
+    out, _ = find_outliers(pts, smooth, 8, 3.0, 20.0, 0.02)
+    assert out.sum() == 0
+    fire = smooth.copy()
+    inj = rng.choice(len(pts), 12, replace=False)
+    fire[inj] *= 1e4
+    out, _ = find_outliers(pts, fire, 8, 3.0, 20.0, 0.02)
+    assert set(np.nonzero(out)[0]) == set(inj)
+
+
+def test_outlier_removal_end_to_end_removes_injected_firefly(root, monkeypatch):
+    from oracles.functions import FunctionOracle
+
+    orig = FunctionOracle.evaluate
+
+    def fiery(self, points, want_aux=False):
+        res = orig(self, points, want_aux)
+        hot = (np.abs(points[:, 0] - 0.8) < 0.004) & (np.abs(points[:, 1] - 0.3) < 0.004)
+        res.rgb[hot] *= 1e4
+        return res
+
+    monkeypatch.setattr(FunctionOracle, "evaluate", fiery)
+    base = ("image.width", 48), ("image.height", 48), ("samples.spp", 8)
+    on = render(cfg(root, "edge", *base))
+    off = render(cfg(root, "edge", *base, ("sampler.noise_removal", False)))
+    assert on.stats["sampler_stats"]["outliers_removed"] >= 1
+    assert off.stats["sampler_stats"]["outliers_removed"] == 0
+    assert on.image.max() < 1.5 < off.image.max()
+
+
+def _border_spacing(root, border: bool) -> tuple[float, float]:
+    """Mean nearest-neighbour distance (pixels) of real samples within d of an inner
+    subspace face, and of the others, on a flat integrand."""
+    c = cfg(root, "edge", ("image.width", 48), ("image.height", 48), ("samples.spp", 8),
+            ("oracle.inside", [0.5, 0.5, 0.5]), ("oracle.outside", [0.5, 0.5, 0.5]),
+            ("sampler.border_extension", border))
+    oracle, sampler = worker.build_oracle(c), worker.build_sampler(c)
+    plan = sampler.plan(c, oracle)
+    pts, near = [], []
+    for t in plan.tasks:
+        tree = refine(c, t, oracle).tree
+        p = tree.pts[:tree.n_samples][tree.kind[:tree.n_samples] == K.REAL]
+        lo, hi = t.data["lo"], t.data["hi"]
+        p = p[np.all((p >= lo) & (p < hi), axis=1)]
+        px = p * 48
+        d = 1.0                                             # one pixel from an inner face
+        gap = np.minimum(np.where(lo > 0, px - lo * 48, np.inf),
+                         np.where(hi < 1, hi * 48 - px, np.inf)).min(axis=1)
+        pts.append(px)
+        near.append(gap < d)
+    pts = np.concatenate(pts)
+    near = np.concatenate(near)
+    nn = cKDTree(pts).query(pts, k=2)[0][:, 1]
+    return nn[near].mean(), nn[~near].mean()
+
+
+def test_grooves_border_extension(root):
+    near_on, inner_on = _border_spacing(root, True)
+    near_off, inner_off = _border_spacing(root, False)
+    # with the bands, spacing at the borders matches the interior within 5 %
+    assert abs(near_on / inner_on - 1) < 0.05
+    # without them, darts ignore the other side: pairs across a border come too close
+    assert near_off / inner_off < near_on / inner_on - 0.03
+
+
+@pytest.mark.parametrize("name", ["edge", "moving_edge", "defocused_edge"])
+def test_error_below_sobol(root, name):
+    k = [render(cfg(root, name, seed=s)).stats["metrics"]["relmse"] for s in (0, 1)]
+    sob = [render(load_config(root / ROOT / f"{name}.yaml", seed=s)).stats["metrics"]["relmse"]
+           for s in (0, 1)]
+    assert np.mean(k) < np.mean(sob)

@@ -1,0 +1,112 @@
+"""kdpar's kd-tree: invariants after prepare and after every refine round (property-based),
+the Poisson property of accepted darts, and the final split to one sample per leaf."""
+
+from __future__ import annotations
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from kdpar.samplers.kdpar import _kernels as K
+from kdpar.samplers.kdpar.params import KdparParams, kernel_params
+from kdpar.samplers.kdpar.tree import Tree
+
+
+def integrand(pts: np.ndarray) -> np.ndarray:
+    """An edge plus a ramp, as RGB."""
+    v = np.where(pts[:, 0] < 0.4 + 0.2 * pts[:, 1], 1.0, 0.05) + 0.1 * pts[:, -1]
+    return np.repeat(v[:, None], 3, axis=1)
+
+
+def make_tree(d: int, cap: int, params: KdparParams, n0: int, seed: int,
+              w: int = 32, h: int = 32) -> tuple[Tree, np.random.Generator]:
+    prm = kernel_params(params, cap, w, h, None, -1, False)
+    scale = np.full(d, params.nonimage_extent)
+    scale[:2] = (w, h)
+    tree = Tree(np.zeros(d), np.ones(d), cap, scale, prm)
+    rng = np.random.default_rng(seed)
+    pts = rng.random((n0, d))
+    tree.add_samples(pts, K.REAL, integrand(pts))
+    tree.refresh()
+    return tree, rng
+
+
+def poisson_violations(tree: Tree, idx: np.ndarray, rec: np.ndarray) -> int:
+    """Accepted darts closer than their radius (in their metric) to an earlier sample."""
+    bad = 0
+    for k, s in enumerate(idx):
+        if rec[k, 0] != 0:
+            continue
+        r, c, u = rec[k, 1], rec[k, 2], rec[k, 3:]
+        e = (tree.pts[:s] - tree.pts[s]) * tree.scale
+        d2 = (e * e).sum(axis=1) - c * (e @ u) ** 2
+        if len(d2) and d2.min() < r * r * (1 - 1e-9):
+            bad += 1
+    return bad
+
+
+@settings(max_examples=12, deadline=None)
+@given(d=st.integers(2, 7), cap=st.integers(2, 12), batch=st.integers(1, 40),
+       seed=st.integers(0, 2**31), aniso=st.sampled_from([0.0, 0.5, 2.0]))
+def test_invariants_every_round_and_poisson(d, cap, batch, seed, aniso):
+    params = KdparParams(anisotropy=aniso, batch_size=batch)
+    tree, rng = make_tree(d, cap, params, 3 * cap + 1, seed)
+    tree.check()
+    thrown = 0
+    for _ in range(12):
+        idx, pts = tree.throw(batch, int(rng.integers(0, 2**63)))
+        assert len(idx) == batch or tree.cnt[K.C_HEAP] == 0
+        assert poisson_violations(tree, idx, tree.last_darts) == 0
+        # darts land inside the leaf they were thrown into, which is inside the root
+        assert ((pts >= 0) & (pts < 1)).all()
+        tree.store(idx, integrand(pts), None)
+        tree.check()
+        thrown += len(idx)
+    assert tree.n_samples == 3 * cap + 1 + thrown
+    assert (tree.kind[:tree.n_samples] == K.REAL).all()
+    fb = int(tree.fallback[:tree.n_samples].sum())
+    assert fb == tree.cnt[K.C_FALLBACK]
+    # the final split leaves exactly one sample per leaf, still tiling the root
+    tree.reserve(0, 2 * tree.n_samples)
+    K.final_split(tree.lo, tree.hi, tree.aniso, tree.nin, tree.nfl, tree.slots, tree.pts,
+                  tree.cnt, tree.scale)
+    tree.check()
+    leaves = tree.leaves(band=None)
+    assert (tree.nin[leaves, K.NSAMP] == 1).all()
+    assert len(leaves) == tree.n_samples
+
+
+def test_bulk_insert_splits_at_capacity_and_heap_orders_errors():
+    params = KdparParams()
+    tree, _ = make_tree(3, 8, params, 500, 3)
+    tree.check()
+    leaves = tree.leaves()
+    assert (tree.nin[leaves, K.NSAMP] <= 8).all() and len(leaves) >= 500 // 8
+    # the heap pops the highest error first (among live entries)
+    errs = tree.nfl[leaves, K.ERR]
+    idx, _ = tree.throw(1, 1)
+    owner = tree.leaf_of_samples()[idx[0]]
+    parent = tree.nin[owner, K.PARENT]
+    hit = owner if tree.nin[owner, K.NEW] == 0 and owner in leaves else parent
+    assert tree.nfl[hit, K.ERR] == errs.max()
+
+
+def test_anisotropic_vector_follows_error_increase():
+    params = KdparParams(anisotropy=1.0)
+    tree, rng = make_tree(2, 4, params, 64, 5)
+    for _ in range(20):
+        idx, pts = tree.throw(16, int(rng.integers(0, 2**63)))
+        tree.store(idx, integrand(pts), None)
+    leaves = tree.leaves()
+    a = tree.aniso[leaves]
+    assert np.isfinite(a).all()
+    assert (np.linalg.norm(a, axis=1) <= params.max_stretch + 1e-12).all()
+    # the edge runs mostly along y: vectors point mostly along x where they are long
+    long = np.linalg.norm(a, axis=1) > 0.5
+    assert long.any()
+    assert np.mean(np.abs(a[long, 0]) > np.abs(a[long, 1])) > 0.5
+    # strength 0 gives the isotropic sampler (no stretch recorded)
+    iso = KdparParams(anisotropic=False)
+    tree, rng = make_tree(2, 4, iso, 64, 5)
+    idx, pts = tree.throw(16, 7)
+    assert (tree.last_darts[:, 2] == 0).all()
