@@ -40,3 +40,31 @@ def test_process_is_the_default_executor(tmp_path):
     assert cfg.executor.type == "process"
     assert cfg.executor.workers >= 1
     assert validate_config(raw_config(tmp_path)).executor.type == "serial"
+
+
+def test_kdpar_sampler_is_bit_identical_across_executors_and_resume(tmp_path):
+    """One task per subspace; its plan (prepare) is checkpointed and reused on resume."""
+    def cfg(out, executor):
+        raw = raw_config(out, executor=executor, sampler={"type": "kdpar"}, name="edge")
+        raw["image"], raw["samples"] = {"width": 24, "height": 24}, {"spp": 8}
+        return validate_config(raw)
+
+    ref_buf, ref_exr, ref_stats = render_to(cfg(tmp_path / "s", None), tmp_path / "s")
+    n = ref_stats["tasks"]
+    assert n >= 8
+    out = tmp_path / "p"
+
+    def stop(done, total, tasks_done, tasks):
+        if tasks_done >= 3:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        render_to(cfg(out, {"type": "process", "workers": 2}), out, checkpoint=out / "ck",
+                  progress=stop)
+    buf, exr, stats = render_to(cfg(out, {"type": "process", "workers": 2}), out,
+                                checkpoint=out / "ck", resume=True)
+    assert stats["resumed_tasks"] >= 3 and stats["tasks"] == n
+    assert stats["samples"] == ref_stats["samples"] == 24 * 24 * 8
+    assert stats["oracle_evaluations"] == ref_stats["oracle_evaluations"]
+    assert_bit_identical(buf, ref_buf)
+    assert_bit_identical(exr, ref_exr)
