@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import importlib.util
 import math
+import os
 import platform
 import re
 import time
@@ -32,11 +33,13 @@ SCENES = {"quickstart": (256, 192), "three_balls": (400, 400), "billiards": (102
 
 
 def best_of(fn, repeats: int) -> float:
+    """Least CPU time (all threads of this process) of ``repeats`` calls: a per-core
+    figure that other programs sharing the machine disturb less than wall time."""
     times = []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         fn()
-        times.append(time.perf_counter() - t0)
+        times.append(time.process_time() - t0)
     return min(times)
 
 
@@ -126,8 +129,9 @@ def report(rows: list[tuple], mesh: dict, args) -> str:
     lines = [
         f"Measured by `.venv/bin/python benchmarks/tracer.py{' --quick' if args.quick else ''}`"
         f" on {platform.machine()} ({platform.processor() or 'cpu'}), one process, one "
-        f"core, numba {__import__('numba').__version__}; {args.samples} random points per "
-        "scene, best of the repeats.", "",
+        f"core, numba {__import__('numba').__version__}, load average {os.getloadavg()[0]:.1f} "
+        f"on {os.cpu_count()} CPUs; rates are per CPU second (best of the repeats); "
+        f"{args.samples} uniform random points per scene.", "",
         "| scene | dimensions | triangles | setup s | M samples/s | M samples/s with aux |",
         "|---|---|---|---|---|---|"]
     for name, dims, ntri, setup, rate, rate_aux in rows:
@@ -159,7 +163,7 @@ def main() -> None:
     args.samples = 1 << 17 if args.quick else 1 << 20
     repeats = 2 if args.quick else 3
     rows = scene_rates(args.samples, repeats)
-    mesh = mesh_rates(50_000 if args.quick else 300_000, 1000 if args.quick else 3000,
+    mesh = mesh_rates(50_000 if args.quick else 300_000, 300 if args.quick else 1000,
                       repeats)
     text = report(rows, mesh, args)
     print(text)

@@ -252,3 +252,29 @@ def test_glossy_lobe_follows_normalised_blinn_phong(tmp_path):
     hv /= np.linalg.norm(hv, axis=1, keepdims=True)
     f = kd / math.pi + ks * (e + 8) / (8 * math.pi) * hv[:, 1] ** e
     np.testing.assert_allclose(res.rgb[:, 0], f * intensity * wi[:, 1] / r2, rtol=1e-9)
+
+
+def test_a_moving_checker_moves_with_its_object(tmp_path):
+    s, v = 0.5, np.array([0.7, 0.3, 0.0])
+    cam = {"position": [0, 0, 5], "look_at": [0, 0, 0], "up": [0, 1, 0], "fov": 40}
+    scene = {"camera": cam,
+             "materials": {"c": {"type": "diffuse",
+                                 "checker": {"colors": [[1, 1, 1], [0.25, 0.25, 0.25]],
+                                             "scale": s}}},
+             "objects": [{"type": "quad", "corner": [-10, -10, 0], "edge_u": [20, 0, 0],
+                          "edge_v": [0, 20, 0], "material": "c", "velocity": v.tolist()}],
+             "lights": [{"type": "point", "position": [0, 0, 5], "intensity": [10, 10, 10]}]}
+    orc = oracle(tmp_path, scene, 32, 32)
+    rng = np.random.default_rng(5)
+    pts = rng.random((500, 3))
+    res = orc.evaluate(pts, want_aux=True)
+    o, d = camera_rays(cam, pts[:, :2], 32, 32)
+    p = o + res.depth[:, None] * d
+    np.testing.assert_allclose(p[:, 2], 0.0, atol=1e-12)
+    rest = p - pts[:, 2:3] * v  # the quad's own point under the hit at time t
+    cell = np.floor((rest[:, :2]) / s).sum(1) + np.floor(0.5)  # z: half a cell along n
+    rho = np.where(cell.astype(int) % 2 == 0, 1.0, 0.25)
+    to_l = np.array([0, 0, 5.0]) - p
+    r2 = (to_l ** 2).sum(1)
+    want = rho / math.pi * 10 * (to_l[:, 2] / np.sqrt(r2)) / r2
+    np.testing.assert_allclose(res.rgb[:, 0], want, rtol=1e-9)

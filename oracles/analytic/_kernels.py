@@ -486,7 +486,8 @@ def trace_batch(points, cols, cam, prims, tris, nodes, materials, point_lights, 
                 dz -= c * nz
                 ox, oy, oz = sox, soy, soz
                 continue
-            kr, kg, kb = albedo(mat, px, py, pz, nx, ny, nz)
+            # textures move with their object: the checker is evaluated in its rest frame
+            kr, kg, kb = albedo(mat, px - vx * tau, py - vy * tau, pz - vz * tau, nx, ny, nz)
             er = eg = eb = 0.0
             for j in range(point_lights.shape[0]):
                 pl = point_lights[j]
