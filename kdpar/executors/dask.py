@@ -40,6 +40,7 @@ from pydantic import Field
 from kdpar.config import Config, PluginParams
 from kdpar.executors import faults
 from kdpar.executors.base import TaskFn
+from kdpar.executors.process import largest_first
 from kdpar.log import logger
 from kdpar.registry import PLUGINS_ENV, Plugin
 from kdpar.samplers.base import Task, TaskResult
@@ -127,7 +128,7 @@ class DaskExecutor:
             return client.submit(run_remote, fn, bundle, task, plugins, pure=False,
                                  key=f"kdpar-{run}-task{task.id}-try{attempt}")
 
-        futures = {submit(t, 0): t.id for t in tasks}
+        futures = {submit(t, 0): t.id for t in largest_first(tasks)}
         pending = as_completed(list(futures))
         try:
             for fut in pending:

@@ -11,11 +11,12 @@ parameter      default       meaning
 Workers are started with ``spawn`` (no inherited state, safe with numba and threads) and
 with ``NUMBA_NUM_THREADS=1`` in their environment, so processes, not threads, share the
 cores. Each worker builds its oracle once (:mod:`kdpar.worker` caches it) and runs one task
-at a time: the parent hands a task to an idle worker over a pipe, so it always knows which
-task a worker holds. When a worker dies (its pipe closes or its process sentinel fires) its
-task goes back to the queue and a new worker replaces it; an oracle exception comes back as
-a :class:`~kdpar.executors.faults.Failure` and is retried the same way. Both count against
-``retries`` per task. Workers ignore SIGINT: on Ctrl-C the parent stops them.
+at a time: the parent hands a task to an idle worker over a pipe (largest tasks first), so
+it always knows which task a worker holds. When a worker dies (its pipe closes or its
+process sentinel fires) its task goes back to the queue and a new worker replaces it; an
+oracle exception comes back as a :class:`~kdpar.executors.faults.Failure` and is retried
+the same way. Both count against ``retries`` per task. Workers ignore SIGINT: on Ctrl-C
+the parent stops them.
 
 Besides the :class:`~kdpar.executors.base.Executor` protocol, the pool offers
 ``on_progress(task_id, points_evaluated)`` (set by the render; called a few times per
@@ -44,6 +45,13 @@ from kdpar.registry import Plugin
 from kdpar.samplers.base import Task, TaskResult
 
 JOIN_TIMEOUT_S = 5.0
+
+
+def largest_first(tasks: Sequence[Task]) -> list[Task]:
+    """Tasks by decreasing sample count (ties by id): the longest-processing-time-first rule
+    keeps the last worker from finishing long after the others. The order cannot change the
+    image: the film adds results in task-id order."""
+    return sorted(tasks, key=lambda t: (-t.samples, t.id))
 
 
 class ProcessParams(PluginParams):
@@ -129,7 +137,7 @@ class ProcessExecutor:
         self.retried = 0
 
     def map(self, fn: TaskFn, config: Config, tasks: Sequence[Task]) -> Iterator[TaskResult]:
-        queue = deque(tasks)
+        queue = deque(largest_first(tasks))
         budget = faults.RetryBudget(self.retries)
         busy: list[_Worker] = []
         ok = False
