@@ -35,7 +35,15 @@ def camera_of(oracle: Oracle) -> dict | None:
     info = getattr(oracle, "camera_info", None)
     if callable(info):
         info = info()
-    return dict(info) if info else None
+    if info:
+        return dict(info)
+    cam = getattr(getattr(oracle, "flat", None), "camera", None)
+    if cam is not None and len(cam) >= 20:
+        # the analytic tracer's packed camera (oracles/analytic/_kernels.py): tan(fov/2) at
+        # 12, aperture radius at 14, focus distance at 15, image height at 19
+        return {"focal_length_px": 0.5 * float(cam[19]) / float(cam[12]),
+                "lens_radius": float(cam[14]), "focal_distance": float(cam[15])}
+    return None
 
 
 def evaluate(oracle: Oracle, pts: np.ndarray, want_aux: bool, strict: bool,

@@ -34,16 +34,24 @@ def find_outliers(pts_metric: np.ndarray, lum: np.ndarray, k: int, tau: float, f
                   eps0: float) -> tuple[np.ndarray, np.ndarray]:
     """§6.1: boolean outlier mask and, per sample, its neighbours' indices ``(n, k)``."""
     n = len(lum)
+    out = np.zeros(n, bool)
+    neighbours = np.zeros((n, k), np.int64)
     if n < k + 1:
-        return np.zeros(n, bool), np.zeros((n, 0), np.int64)
-    _, nb = cKDTree(pts_metric).query(pts_metric, k=k + 1)
-    group = lum[nb]                                    # the leader is nb[:, 0] (itself)
+        return out, neighbours[:, :0]
+    # with m_o >= 0 the floor test needs lum > floor eps0 (k + 1) / k: only such leaders
+    # are queried (the test is unchanged, the kNN search is skipped for the others)
+    cand = np.nonzero(lum > floor * eps0 * (k + 1) / k)[0]
+    if len(cand) == 0:
+        return out, neighbours
+    _, nb = cKDTree(pts_metric).query(pts_metric[cand], k=k + 1)
+    group = lum[nb]                           # the leader is nb[:, 0] (itself)
     m = group.mean(axis=1)
     var = np.abs(group - m[:, None]).mean(axis=1)
-    diff = np.abs(lum - m)
+    diff = np.abs(lum[cand] - m)
     others = group[:, 1:].mean(axis=1)
-    out = (diff > tau * var) & (diff > floor * (others + eps0))
-    return out, nb[:, 1:]
+    out[cand] = (diff > tau * var) & (diff > floor * (others + eps0))
+    neighbours[cand] = nb[:, 1:]
+    return out, neighbours
 
 
 def sibling_leaf(tree: Tree, leaf: int) -> int:
