@@ -35,6 +35,7 @@ or oracle, the message says so.
 
 from __future__ import annotations
 
+import glob
 import hashlib
 import math
 import re
@@ -156,11 +157,47 @@ def load_target(path: str | Path) -> CheckTarget:
     return CheckTarget(path, reg, config)
 
 
+def has_regression_block(path: Path) -> bool:
+    """Whether ``path`` is a YAML mapping with a ``regression`` key (unreadable: yes, so
+    that loading it reports the error)."""
+    import yaml
+
+    try:
+        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, yaml.YAMLError):
+        return True
+    return isinstance(data, dict) and "regression" in data
+
+
+def expand_paths(args: Iterable[str | Path]) -> list[Path]:
+    """Config files named by ``args``: a file as is; a folder: every ``*.yaml``/``*.yml``
+    below it with a ``regression`` block; a quoted glob (``'configs/**/*.yaml'``): its
+    matches, recursively."""
+    out: list[Path] = []
+    for arg in args:
+        p = Path(arg)
+        if p.is_dir():
+            found = sorted(f for f in p.rglob("*") if f.suffix in (".yaml", ".yml")
+                           and f.is_file() and has_regression_block(f))
+            if not found:
+                raise UserError("no config with a regression block in this folder", p)
+            out.extend(found)
+        elif not p.exists() and glob.has_magic(str(arg)):
+            found = sorted(Path(f) for f in glob.glob(str(arg), recursive=True)
+                           if Path(f).is_file())
+            if not found:
+                raise UserError("no file matches this pattern", str(arg))
+            out.extend(found)
+        else:
+            out.append(p)
+    return out
+
+
 def load_targets(paths: Iterable[str | Path]) -> list[CheckTarget]:
     """Load every config first, so a user error stops the run before anything renders."""
     seen: set[Path] = set()
     targets = []
-    for p in paths:
+    for p in expand_paths(paths):
         key = Path(p).resolve()
         if key not in seen:
             seen.add(key)

@@ -194,7 +194,7 @@ def compare(image: str, ref: str, as_json: bool) -> None:
 
 
 @cli.command()
-@click.argument("configs", nargs=-1, required=True, type=click.Path(dir_okay=False))
+@click.argument("configs", nargs=-1, required=True, type=click.Path())
 @click.option("--update", is_flag=True,
               help="(Re)create the references first (deliberately: they are kept in the repo).")
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object.")
@@ -202,6 +202,9 @@ def compare(image: str, ref: str, as_json: bool) -> None:
               help="Folder for the rendered images (default: <tmp>/kdpar-check).")
 def check(configs: tuple[str, ...], update: bool, as_json: bool, out: str | None) -> None:
     """Regression-check each CONFIG against the reference of its `regression` block.
+
+    A folder stands for every config with a regression block below it; a quoted glob
+    ('configs/**/*.yaml') is expanded recursively.
 
     Prints one line per config (metric, value, bound, pass/fail, time). Exit status: 0 when
     all pass, 3 when any fails, 2 for a user error (FILE: FIELD: message).

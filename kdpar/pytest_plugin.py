@@ -22,7 +22,8 @@ import tempfile
 from pathlib import Path
 
 import pytest
-import yaml
+
+from kdpar.check import has_regression_block
 
 INI_FOLDERS = "kdpar_configs"
 
@@ -31,16 +32,6 @@ def pytest_addoption(parser: pytest.Parser) -> None:
     parser.addini(INI_FOLDERS, type="paths", default=[],
                   help="folders whose render configs with a 'regression' block are collected "
                        "as kdpar regression checks")
-
-
-def has_regression_block(path: Path) -> bool:
-    """Whether ``path`` is a YAML mapping with a ``regression`` key (unreadable: yes, so
-    that the item reports the error)."""
-    try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, yaml.YAMLError):
-        return True
-    return isinstance(data, dict) and "regression" in data
 
 
 def pytest_collect_file(file_path: Path, parent: pytest.Collector) -> pytest.Collector | None:

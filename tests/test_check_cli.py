@@ -215,3 +215,19 @@ def test_main_exit_status_0_and_failed(tmp_path):
     first, second = [ln for ln in out.splitlines() if ln.startswith(("PASS", "FAIL"))]
     assert first.startswith("PASS") and second.startswith("FAIL") and "> max 1e-09" in second
     assert "rendered:" in out
+
+
+def test_folders_and_quoted_globs_expand_to_their_configs(tmp_path):
+    runner = CliRunner()
+    by_dir = runner.invoke(cli, ["check", "-o", str(tmp_path), str(ROOT / "configs/functions")])
+    by_glob = runner.invoke(cli, ["check", "-o", str(tmp_path),
+                                  str(ROOT / "configs/**/functions/*.yaml")])
+    for res in (by_dir, by_glob):
+        assert res.exit_code == 0, res.output
+        lines = [ln for ln in res.output.splitlines() if ln.startswith("PASS")]
+        assert [ln.split()[1] for ln in lines] == [str(p) for p in FUNCTION_CONFIGS]
+    (tmp_path / "empty").mkdir()
+    code, _, err = run_main("check", str(tmp_path / "empty"))
+    assert code == 2 and "no config with a regression block in this folder" in err
+    code, _, err = run_main("check", str(tmp_path / "*.yml"))
+    assert code == 2 and "no file matches this pattern" in err
