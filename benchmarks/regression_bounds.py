@@ -71,7 +71,7 @@ def lose_dimensions(points: np.ndarray) -> None:
     points[:, 2:] = 0.5
 
 
-def measure(path: Path, seeds: int) -> dict:
+def measure(path: Path, seeds: int, other_seeds: int) -> dict:
     target = load_target(path)
     reg, cfg = target.regression, target.config
     ref, _ = read_reference(reg.reference)
@@ -95,7 +95,10 @@ def measure(path: Path, seeds: int) -> dict:
                 print(f"  skipping sampler {name}: {exc}", file=sys.stderr)
                 continue
             base = cfg.replace(sampler=params)
-        vals = [metric_of(base.replace(seed=s), ref, metric) for s in range(seeds)]
+        n = seeds if name == cfg.sampler.type else other_seeds
+        if n == 0:
+            continue
+        vals = [metric_of(base.replace(seed=s), ref, metric) for s in range(n)]
         per_sampler[name] = vals
     own = per_sampler[cfg.sampler.type]
     row["seconds_per_render"] = (time.perf_counter() - t0) / sum(map(len, per_sampler.values()))
@@ -122,7 +125,8 @@ def fmt(v: float) -> str:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("configs", nargs="*", type=Path)
-    ap.add_argument("--seeds", type=int, default=16)
+    ap.add_argument("--seeds", type=int, default=16, help="seeds of the configured sampler")
+    ap.add_argument("--other-seeds", type=int, default=4, help="seeds of each other sampler")
     ap.add_argument("--out", type=Path, default=ROOT / "docs" / "regression_bounds.md")
     args = ap.parse_args(argv)
     import yaml
@@ -132,7 +136,7 @@ def main(argv: list[str] | None = None) -> int:
                                    and "regression" in d)
     rows = []
     for p in paths:
-        row = measure(p.resolve(), args.seeds)
+        row = measure(p.resolve(), args.seeds, args.other_seeds)
         rows.append(row)
         print(f"{row['config']}: own max {fmt(max(row['own']))} suggested "
               f"{fmt(row['suggested'])} bound {row['bound']} half-spp {fmt(row['half_spp'])} "
@@ -140,11 +144,13 @@ def main(argv: list[str] | None = None) -> int:
     lines = [
         "# Regression bounds: measured spread",
         "",
-        f"Written by `benchmarks/regression_bounds.py --seeds {args.seeds}` (one run on the "
+        f"Written by `benchmarks/regression_bounds.py --seeds {args.seeds} --other-seeds "
+        f"{args.other_seeds}` (one run on the "
         "development machine). Each value is the config's regression metric of the reduced "
         "render against its stored reference. *own*: the configured sampler over seeds "
         f"0..{args.seeds - 1} (min / median / max); the other samplers: median / max over "
-        f"the same seeds at the same spp; *suggested*: {MARGIN} x the worst seed (psnr: "
+        f"seeds 0..{args.other_seeds - 1} at the same spp; "
+        f"*suggested*: {MARGIN} x the worst seed (psnr: "
         f"worst seed - {PSNR_MARGIN_DB} dB), two significant digits; *bound*: the one in the "
         "config; *half spp*, *mirrored x* and *lost dims* (every non-image dimension fixed at "
         "0.5): deliberate regressions (seed 0).",

@@ -6,6 +6,7 @@ import contextlib
 import io
 import logging
 import shutil
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -18,11 +19,21 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def copy_config(name: str, dest: Path, *, copy_reference: bool = True,
-                **changes: Any) -> Path:
+                scene_edit: Callable[[dict], None] | None = None, **changes: Any) -> Path:
     """Copy ``configs/<name>`` (and its reference) into ``dest``; ``changes`` are dotted
-    ``key=value`` edits of the raw YAML (``regression__max=0.1`` sets ``regression.max``)."""
+    ``key=value`` edits of the raw YAML (``regression__max=0.1`` sets ``regression.max``).
+    The scene stays where it is unless ``scene_edit`` edits a copy of its raw YAML."""
     src = ROOT / "configs" / name
     raw = yaml.safe_load(src.read_text())
+    if raw.get("scene"):
+        scene = (src.parent / raw["scene"]).resolve()
+        raw["scene"] = str(scene)
+        if scene_edit is not None:
+            scene_raw = yaml.safe_load(scene.read_text())
+            scene_edit(scene_raw)
+            dest.mkdir(parents=True, exist_ok=True)
+            (dest / scene.name).write_text(yaml.safe_dump(scene_raw, sort_keys=False))
+            raw["scene"] = scene.name
     ref_src = (src.parent / raw["regression"]["reference"]).resolve()
     dest.mkdir(parents=True, exist_ok=True)
     ref_dst = dest / "refs" / ref_src.name

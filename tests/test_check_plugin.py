@@ -54,12 +54,16 @@ def test_collector_item_reports_metric_bound_and_images(tmp_path):
                           copy_reference=False)
     # a YAML file without a regression block is not a test
     (tmp_path / "configs" / "other.yaml").write_text("just: data\n")
+    # nor is a config outside the folders of kdpar_configs
+    elsewhere = copy_config("functions/edge.yaml", tmp_path / "elsewhere")
     ini = tmp_path / "pytest.ini"
     ini.write_text("[pytest]\nkdpar_configs = configs\n")
-    res = run_pytest("configs", f"--basetemp={tmp_path / 'bt'}", "-rf", cwd=tmp_path)
+    res = run_pytest("configs", "elsewhere", f"--basetemp={tmp_path / 'bt'}", "-rf", "-v",
+                     cwd=tmp_path)
     out = res.stdout
     assert res.returncode == 1, out + res.stderr
     assert "2 failed, 1 passed" in out
+    assert "elsewhere" not in out and str(elsewhere) not in out
     # the moved edge: metric, value over its bound, where the images are
     moved = [ln for ln in out.splitlines() if ln.startswith("FAIL  ") and "moved" in ln]
     assert len(moved) == 1 and "relmse" in moved[0] and "> max 0.0006" in moved[0]
@@ -73,11 +77,3 @@ def test_collector_item_reports_metric_bound_and_images(tmp_path):
     # the missing reference: the command that makes it
     assert f"kdpar check {missing} --update" in out
     assert str(good) not in out.split("short test summary")[-1]
-
-
-def test_collector_ignores_folders_not_listed(tmp_path):
-    copy_config("functions/edge.yaml", tmp_path / "elsewhere")
-    (tmp_path / "pytest.ini").write_text("[pytest]\nkdpar_configs = configs\n")
-    res = run_pytest("elsewhere", "--collect-only", cwd=tmp_path)
-    assert "regression" not in res.stdout
-    assert res.returncode == 5  # no tests collected

@@ -104,3 +104,38 @@ def test_another_seed_passes(tmp_path, seed):
         cfg = copy_config(name, tmp_path / name, seed=seed)
         res = check(cfg, tmp_path / name)
         assert res.passed, res.line()
+
+
+# -- the analytic tracer's scenes -------------------------------------------------------
+
+def _move_green_ball(scene: dict) -> None:
+    ball = next(o for o in scene["objects"] if o.get("material") == "green")
+    ball["center"] = [ball["center"][0] + 0.05, *ball["center"][1:]]
+
+
+def _stop_blue_ball(scene: dict) -> None:
+    ball = next(o for o in scene["objects"] if o.get("material") == "blue")
+    ball["velocity"] = [0.0, 0.0, 0.0]
+
+
+def test_three_balls_unbroken_copy_passes(tmp_path):
+    res = check(copy_config("three_balls.yaml", tmp_path), tmp_path)
+    assert res.passed, res.line()
+
+
+@pytest.mark.parametrize("edit", [_move_green_ball, _stop_blue_ball])
+def test_three_balls_scene_change_fails(tmp_path, edit):
+    res = check(copy_config("three_balls.yaml", tmp_path, scene_edit=edit), tmp_path)
+    assert not res.passed and res.value > 2 * res.bound, res.line()
+    assert "the reference was made for another scene" in res.message
+
+
+def test_three_balls_lost_shutter_and_mirrored_camera_fail(tmp_path, monkeypatch):
+    cfg = copy_config("three_balls.yaml", tmp_path)
+    with monkeypatch.context() as m:
+        _wrap_evaluate(m, lambda p: p.__setitem__((slice(None), 2), 0.5))
+        lost = check(cfg, tmp_path / "lost")
+    _wrap_evaluate(monkeypatch, lambda p: p.__setitem__((slice(None), 0), 1.0 - p[:, 0]))
+    mirrored = check(cfg, tmp_path / "mirrored")
+    for res in (lost, mirrored):
+        assert not res.passed and res.value > 10 * res.bound, res.line()
