@@ -33,6 +33,7 @@ def unit(v):
     return v / np.linalg.norm(v, axis=-1, keepdims=True)
 
 
+@pytest.mark.nojit
 def test_sphere_hits_the_visible_surface_point(tmp_path):
     c, r = np.array([0.3, -0.2, 0.1]), 1.3
     flat = flat_scene(tmp_path, [{"type": "sphere", "center": c.tolist(), "radius": r,
@@ -114,6 +115,7 @@ def test_box_face_hit_and_normal(tmp_path, axis, side):
     np.testing.assert_array_equal(nrm, want)
 
 
+@pytest.mark.nojit
 def test_triangle_barycentric_hits_and_misses():
     v = RNG.normal(size=(300, 3, 3))
     rows = bvh.triangle_rows(v, np.zeros(300))

@@ -42,6 +42,7 @@ def camera_rays(cam, xy, w, h):
 DOWN_CAMERA = {"position": [0, 5, 0], "look_at": [0, 0, 0], "up": [0, 0, -1], "fov": 50}
 
 
+@pytest.mark.nojit
 def test_point_light_on_a_diffuse_plane_matches_inverse_square_cosine(tmp_path):
     rho, intensity, lp = 0.6, 25.0, np.array([0.7, 2.0, -0.4])
     scene = {"camera": DOWN_CAMERA,
@@ -217,6 +218,7 @@ def test_thin_lens_circle_of_confusion(tmp_path, depth_p):
         assert cy == pytest.approx(shift[1], abs=0.02)
 
 
+@pytest.mark.nojit
 def test_mirror_reflects_and_max_depth_cuts(tmp_path):
     cam = {"position": [0, 1, 3], "look_at": [0, 0, 0], "up": [0, 1, 0], "fov": 20}
     scene = {"camera": cam, "background": [0.2, 0.3, 0.4],
@@ -230,6 +232,7 @@ def test_mirror_reflects_and_max_depth_cuts(tmp_path):
     np.testing.assert_array_equal(got, 0.0)
 
 
+@pytest.mark.nojit
 def test_glossy_lobe_follows_normalised_blinn_phong(tmp_path):
     e, ks, kd, intensity = 30.0, 0.5, 0.2, 10.0
     lp = np.array([0.0, 2.0, -2.0])
@@ -254,6 +257,7 @@ def test_glossy_lobe_follows_normalised_blinn_phong(tmp_path):
     np.testing.assert_allclose(res.rgb[:, 0], f * intensity * wi[:, 1] / r2, rtol=1e-9)
 
 
+@pytest.mark.nojit
 def test_a_moving_checker_moves_with_its_object(tmp_path):
     s, v = 0.5, np.array([0.7, 0.3, 0.0])
     cam = {"position": [0, 0, 5], "look_at": [0, 0, 0], "up": [0, 1, 0], "fov": 40}

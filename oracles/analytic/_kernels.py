@@ -152,12 +152,9 @@ def hit_box(ox, oy, oz, ix, iy, iz, lox, loy, loz, hix, hiy, hiz, tmin, tmax):
 
 
 @njit(cache=True)
-def hit_solid_box(ox, oy, oz, dx, dy, dz, lox, loy, loz, hix, hiy, hiz, tmin, tmax):
+def hit_solid_box(ox, oy, oz, ix, iy, iz, lox, loy, loz, hix, hiy, hiz, tmin, tmax):
     """Nearest crossing of a box's surface in (tmin, tmax): the entry, or the exit from
-    inside."""
-    ix = 1.0 / dx if dx != 0.0 else INF
-    iy = 1.0 / dy if dy != 0.0 else INF
-    iz = 1.0 / dz if dz != 0.0 else INF
+    inside (``ix, iy, iz``: the inverse ray direction)."""
     enter, leave = hit_box(ox, oy, oz, ix, iy, iz, lox, loy, loz, hix, hiy, hiz, -INF, INF)
     if enter > leave:
         return INF
@@ -199,11 +196,10 @@ def hit_triangle(ox, oy, oz, dx, dy, dz, tr, k, tmin, tmax):
 
 
 @njit(cache=True)
-def bvh_hit(ox, oy, oz, dx, dy, dz, root, tris, nodes, tmin, tmax, any_hit, stack):
-    """Closest (or any) triangle hit below BVH node ``root``: (t, triangle) or (inf, -1)."""
-    ix = 1.0 / dx if dx != 0.0 else INF
-    iy = 1.0 / dy if dy != 0.0 else INF
-    iz = 1.0 / dz if dz != 0.0 else INF
+def bvh_hit(ox, oy, oz, dx, dy, dz, ix, iy, iz, root, tris, nodes, tmin, tmax, any_hit,
+            stack):
+    """Closest (or any) triangle hit below BVH node ``root``: (t, triangle) or (inf, -1)
+    (``ix, iy, iz``: the inverse ray direction)."""
     best = tmax
     best_tri = -1
     enter, leave = hit_box(ox, oy, oz, ix, iy, iz, nodes[root, 0], nodes[root, 1],
@@ -268,6 +264,10 @@ def closest_hit(ox, oy, oz, dx, dy, dz, tau, tmin, tmax, prims, tris, nodes, any
     best = tmax
     hit = -1
     tri = -1
+    # the inverse direction, for boxes and BVH nodes
+    ix = 1.0 / dx if dx != 0.0 else INF
+    iy = 1.0 / dy if dy != 0.0 else INF
+    iz = 1.0 / dz if dz != 0.0 else INF
     for i in range(prims.shape[0]):
         kind = prims[i, 0]
         # the ray origin in the primitive's rest frame at time tau
@@ -284,11 +284,11 @@ def closest_hit(ox, oy, oz, dx, dy, dz, tau, tmin, tmax, prims, tris, nodes, any
         elif kind == QUAD:
             t = hit_quad(mx, my, mz, dx, dy, dz, prims, i, tmin, best)
         elif kind == BOX:
-            t = hit_solid_box(mx, my, mz, dx, dy, dz, prims[i, 5], prims[i, 6], prims[i, 7],
+            t = hit_solid_box(mx, my, mz, ix, iy, iz, prims[i, 5], prims[i, 6], prims[i, 7],
                               prims[i, 8], prims[i, 9], prims[i, 10], tmin, best)
         else:
-            t, k = bvh_hit(mx, my, mz, dx, dy, dz, int(prims[i, 5]), tris, nodes, tmin, best,
-                           any_hit, stack)
+            t, k = bvh_hit(mx, my, mz, dx, dy, dz, ix, iy, iz, int(prims[i, 5]), tris, nodes,
+                           tmin, best, any_hit, stack)
         if t < best:
             best = t
             hit = i
