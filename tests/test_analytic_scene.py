@@ -107,6 +107,13 @@ BAD = [
      "zero-length edge"),
     (variant(**{"camera.fov": 190}), "camera.fov", "less than 180"),
     ({**BASE, "objets": []}, "objets", "did you mean 'objects'?"),
+    (variant(**{"camera.aperure": 0.1}), "camera.aperure", "did you mean 'aperture'?"),
+    (variant(**{"objects.0": {"type": "mesh", "generator": {"type": "knot", "sids": 3},
+                              "material": "red"}}), "objects[0].generator.sids",
+     "did you mean 'sides'?"),
+    (variant(**{"objects.0": {"type": "mesh", "material": "red"}}), "objects[0]",
+     "exactly one of 'file' or 'generator'"),
+    (variant(**{"background": [1, 2]}), "background", "too few values"),
     ({k: v for k, v in BASE.items() if k != "camera"}, "camera", "missing"),
 ]
 

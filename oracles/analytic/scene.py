@@ -240,6 +240,9 @@ def _validation_error(exc: ValidationError, path: Path) -> UserError:
         holder = _holder(loc[:-1]) if loc[:-1] else SceneModel
         msg = f"unknown key '{loc[-1]}'" + _suggest(loc[-1], holder.model_fields if holder
                                                     else ())
+    elif kind == "missing" and loc and isinstance(loc[-1], int):
+        msg = f"too few values (no item {loc[-1]})"
+        loc = loc[:-1]
     elif kind == "missing":
         msg = "missing required key"
     elif kind in ("union_tag_invalid", "union_tag_not_found"):
