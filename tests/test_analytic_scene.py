@@ -263,3 +263,25 @@ def test_quickstart_config_uses_the_analytic_oracle(root):
     for name in ("three_balls", "billiards", "street", "dragon_dof"):
         scene = read_scene(root / "scenes" / f"{name}.yaml")
         assert scene.camera is not None
+
+
+def test_jitted_evaluator_runs_inside_numba_and_matches_evaluate(tmp_path):
+    from numba import njit
+
+    s = copy.deepcopy(BASE)
+    s["lights"].append(AREA)
+    orc = AnalyticOracle(write(tmp_path, s), 16, 12, AnalyticParams())
+    kernel, args = orc.jitted_evaluator()
+
+    @njit
+    def twice(points, args):
+        a = kernel(points, *args, True)
+        b = kernel(points[::-1].copy(), *args, False)
+        return a[0], a[1], b[0]
+
+    pts = np.random.default_rng(3).random((50, 4))
+    rgb, depth, rgb_rev = twice(pts, args)
+    ref = orc.evaluate(pts, want_aux=True)
+    np.testing.assert_array_equal(rgb, ref.rgb)
+    np.testing.assert_array_equal(depth, ref.depth)
+    np.testing.assert_array_equal(rgb_rev, ref.rgb[::-1])

@@ -45,6 +45,7 @@ whole shutter), zero for static hits or when ``t`` is not a dimension.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 from typing import Literal
 
@@ -151,6 +152,16 @@ class AnalyticOracle:
 
     def close(self) -> None:
         pass
+
+    def jitted_evaluator(self) -> tuple[Callable, tuple]:
+        """``(kernel, args)`` with ``kernel(points, *args, want_aux) -> (rgb, depth,
+        velocity)``: the jitted batch kernel and the scene's arrays, for callers that stay
+        inside numba (a refine loop can call it without returning to Python). Depth and
+        velocity are filled only with ``want_aux``."""
+        f = self.flat
+        return _kernels.trace_batch, (self._cols, f.camera, f.prims, f.tris, f.nodes,
+                                      f.materials, f.point_lights, f.area_lights,
+                                      self.params.max_depth)
 
     def evaluate(self, points: np.ndarray, want_aux: bool = False) -> OracleResult:
         points = np.ascontiguousarray(points, dtype=np.float64)
