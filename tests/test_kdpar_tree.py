@@ -91,20 +91,28 @@ def test_bulk_insert_splits_at_capacity_and_heap_orders_errors():
     assert tree.nfl[hit, K.ERR] == errs.max()
 
 
-def test_anisotropic_vector_follows_error_increase():
+def test_anisotropic_vector_construction_rule():
+    # §5.3 as DESIGN.md reads it: child = parent + sign * min(|e_c - e_p| / e_p, 1) * unit
+    # vector from the parent's centre to the child's (sign + when the child's error is larger)
     params = KdparParams(anisotropy=1.0)
-    tree, rng = make_tree(2, 4, params, 64, 5)
+    tree, rng = make_tree(2, 4, params, 4, 2)
+    root_err = tree.nfl[0, K.ERR]
+    tree.add_samples(np.array([[0.9, 0.5]]), K.REAL, integrand(np.array([[0.9, 0.5]])))
+    c = tree.nin[0, K.LEFT]
+    assert c > 0
+    tree.refresh()
+    for ch in (c, c + 1):
+        e = 0.5 * ((tree.lo[ch] + tree.hi[ch]) - (tree.lo[0] + tree.hi[0])) * tree.scale
+        sign = 1.0 if tree.nfl[ch, K.ERR] > root_err else -1.0
+        length = min(abs(tree.nfl[ch, K.ERR] - root_err) / root_err, 1.0)
+        assert np.allclose(tree.aniso[ch], sign * length * e / np.linalg.norm(e))
+    # after many rounds the vectors stay finite and capped
     for _ in range(20):
         idx, pts = tree.throw(16, int(rng.integers(0, 2**63)))
         tree.store(idx, integrand(pts), None)
-    leaves = tree.leaves()
-    a = tree.aniso[leaves]
+    a = tree.aniso[tree.leaves()]
     assert np.isfinite(a).all()
     assert (np.linalg.norm(a, axis=1) <= params.max_stretch + 1e-12).all()
-    # the edge runs mostly along y: vectors point mostly along x where they are long
-    long = np.linalg.norm(a, axis=1) > 0.5
-    assert long.any()
-    assert np.mean(np.abs(a[long, 0]) > np.abs(a[long, 1])) > 0.5
     # strength 0 gives the isotropic sampler (no stretch recorded)
     iso = KdparParams(anisotropic=False)
     tree, rng = make_tree(2, 4, iso, 64, 5)

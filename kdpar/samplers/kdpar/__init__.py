@@ -10,6 +10,8 @@ parameter                 default    meaning
 ``min_subspaces``         16         N_I >= min_subspaces x U_Omega (U_Omega is lowered,
                                      never below 8, when that exceeds the max fraction)
 ``prepare_capacity``      512        U_Omega of the prepare tree
+``budget_volume_share``   0.3        beta: (1 - beta) eq. 9 share + beta volume share
+                                     (0 = the paper's eq. 9)
 ``refine_capacity``       8          U_Omega of the sub kd-trees (paper: 4-8)
 ``rho``                   0.5        eq. 4 rho (paper: 0.5-0.75)
 ``nonimage_extent``       8.0        pixel units a non-image dimension spans in the metric
@@ -18,8 +20,9 @@ parameter                 default    meaning
 ``eps0``                  0.02       eq. 5 guard: |f - f~| / (f~ + eps0)
 ``alpha_blend``           true       eq. 6 blend with the parent's ideal (false: alpha = 1)
 ``alpha_mode``            linear     Gaussian of the volume (paper) or of its logarithm
-``feature_size``          4.0        eq. 6, in pixel columns (metric volume / extent^(D-2))
-``delta``                 4.0        eq. 6 width (in pixel columns, or in ln units for log)
+``feature_size``          1.0        eq. 6, in mean refine-leaf volumes (U_Omega / spp pixel
+                                     columns; a pixel column = metric volume / extent^(D-2))
+``delta``                 1.0        eq. 6 width (same unit, or in ln units for log)
 ``f_dep`` / ``f_mot``     true       eq. 7 / eq. 8 when the oracle gives depth / velocity
 ``f_strength``            1.0        lambda of F_x = (1 + lambda F_dep)(1 + lambda F_mot)
 ``coc_min``               0.25       eq. 7: CoC clamp in pixels (F_dep <= 1 / coc_min)

@@ -6,7 +6,8 @@
   relative noise from dominating).
 * eq. 6: ``f~_j = alpha_f mean_j + (1 - alpha_f) f~_parent`` with
   ``alpha_f = exp(-|vol - feature_size|^2 / delta^2)`` (the paper's Gaussian of volume; ``vol``
-  here is the metric volume divided by ``nonimage_extent^(D-2)``, i.e. in pixel columns), or
+  here is the metric volume divided by ``nonimage_extent^(D-2)``, i.e. in pixel columns;
+  feature_size and delta are configured in mean refine-leaf volumes, see ``params``), or
   with ``log`` mode ``exp(-(ln vol - ln feature_size)^2 / delta^2)``. A root has no parent and
   uses ``alpha_f = 1``.
 * eq. 7: ``F_dep = 1 / (|C1/focaldis - C1/dis| * lensradius)``, the inverse of the circle of

@@ -20,7 +20,7 @@ class KdparParams(PluginParams):
     initial_fraction_max: float = Field(default=0.05, gt=0.0, le=1.0)
     min_subspaces: int = Field(default=16, ge=1)
     prepare_capacity: int = Field(default=512, ge=2, description="U_Omega of prepare")
-    budget_volume_share: float = Field(default=0.0, ge=0.0, le=1.0,
+    budget_volume_share: float = Field(default=0.3, ge=0.0, le=1.0,
                                        description="beta: budgets by volume mixed into eq. 9")
     # refine (section 5)
     refine_capacity: int = Field(default=8, ge=2, le=64, description="U_Omega of refine")
@@ -33,8 +33,9 @@ class KdparParams(PluginParams):
     eps0: float = Field(default=0.02, gt=0.0)
     alpha_blend: bool = True
     alpha_mode: Literal["linear", "log"] = "linear"
-    feature_size: float = Field(default=4.0, gt=0.0, description="pixel columns")
-    delta: float = Field(default=4.0, gt=0.0)
+    feature_size: float = Field(default=1.0, gt=0.0,
+                                description="in mean leaf volumes, U_Omega / spp pixel columns")
+    delta: float = Field(default=1.0, gt=0.0)
     f_dep: bool = True
     f_mot: bool = True
     f_strength: float = Field(default=1.0, ge=0.0)
@@ -76,14 +77,21 @@ class KdparParams(PluginParams):
 
 
 def kernel_params(p: KdparParams, capacity: int, width: int, height: int,
-                  camera: dict | None, tdim: int, have_aux: bool) -> np.ndarray:
-    """The ``prm`` vector of the kernels."""
+                  camera: dict | None, tdim: int, have_aux: bool, spp: float = 1.0
+                  ) -> np.ndarray:
+    """The ``prm`` vector of the kernels.
+
+    ``feature_size`` (and ``delta`` in linear mode) are given in units of the mean volume of
+    a refine leaf, ``refine_capacity / spp`` pixel columns, so that alpha_f (eq. 6) means
+    the same at every spp; the kernels get them in pixel columns.
+    """
+    leaf = p.refine_capacity / max(float(spp), 1e-9)
     prm = np.zeros(K.NP)
     prm[K.P_RHO] = p.rho
     prm[K.P_U] = capacity
     prm[K.P_EPS0] = p.eps0
-    prm[K.P_FS] = p.feature_size
-    prm[K.P_DELTA] = p.delta
+    prm[K.P_FS] = p.feature_size * leaf
+    prm[K.P_DELTA] = p.delta if p.alpha_mode == "log" else p.delta * leaf
     prm[K.P_LOGMODE] = 1.0 if p.alpha_mode == "log" else 0.0
     prm[K.P_BLEND] = 1.0 if p.alpha_blend else 0.0
     prm[K.P_ANISO] = p.anisotropy if p.anisotropic else 0.0

@@ -89,7 +89,8 @@ def prepare(config: Config, oracle: Oracle) -> Prepared:
                                p.min_subspaces)
     want_aux = p.wants_aux and oracle.provides_aux
     tdim = dims.index("t") if "t" in dims else -1
-    prm = kernel_params(p, cap, w, h, camera_of(oracle), tdim, want_aux)
+    prm = kernel_params(p, cap, w, h, camera_of(oracle), tdim, want_aux,
+                        config.samples.spp)
     scale = metric_scale(dims, w, h, p.nonimage_extent)
     rng = seeding.stream(config.seed, seeding.PREPARE)
     tree = Tree(np.zeros(d), np.ones(d), cap, scale, prm, n_samples=n_i + 16,

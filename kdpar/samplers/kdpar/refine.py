@@ -69,7 +69,8 @@ def refine(config: Config, task: Task, oracle: Oracle) -> Refined:
     data = task.data
     want_aux = p.wants_aux and oracle.provides_aux
     tdim = dims.index("t") if "t" in dims else -1
-    prm = kernel_params(p, p.refine_capacity, w, h, camera_of(oracle), tdim, want_aux)
+    prm = kernel_params(p, p.refine_capacity, w, h, camera_of(oracle), tdim, want_aux,
+                        config.samples.spp)
     scale = metric_scale(dims, w, h, p.nonimage_extent)
     rng = seeding.stream(config.seed, seeding.RENDER, task.id)
     lo, hi = np.asarray(data["lo"]), np.asarray(data["hi"])
