@@ -72,23 +72,30 @@ def render(config: Config, *, progress: ProgressFn | None = None,
     ckpt = Checkpoint(checkpoint, chash) if checkpoint is not None else None
     if ckpt is not None:
         ckpt.start(resume)
-    oracle = worker.build_oracle(config)
+    executor = registry.get("executor", config.executor.type).factory(config)
     try:
-        dims = tuple(oracle.dimensions)
-        sampler = worker.build_sampler(config)
-        saved = ckpt.load_plan() if ckpt is not None and resume else None
-        if saved is not None:
-            plan, t_plan = saved
-        else:
-            t0 = time.perf_counter()
-            plan = sampler.plan(config, oracle)
-            t_plan = time.perf_counter() - t0
-            if ckpt is not None:
-                ckpt.save_plan(plan, t_plan)
-        exact = oracle.exact_image(config.image.width, config.image.height) \
-            if reference is None and isinstance(oracle, ExactOracle) else None
-    finally:
-        oracle.close()
+        if hasattr(executor, "start"):
+            executor.start(config)  # workers start up while the plan runs
+        oracle = worker.build_oracle(config)
+        try:
+            dims = tuple(oracle.dimensions)
+            sampler = worker.build_sampler(config)
+            saved = ckpt.load_plan() if ckpt is not None and resume else None
+            if saved is not None:
+                plan, t_plan = saved
+            else:
+                t0 = time.perf_counter()
+                plan = sampler.plan(config, oracle)
+                t_plan = time.perf_counter() - t0
+                if ckpt is not None:
+                    ckpt.save_plan(plan, t_plan)
+            exact = oracle.exact_image(config.image.width, config.image.height) \
+                if reference is None and isinstance(oracle, ExactOracle) else None
+        finally:
+            oracle.close()
+    except BaseException:
+        executor.close()
+        raise
     n_tasks = len(plan.tasks)
     results = []
     if ckpt is not None and resume:
@@ -96,7 +103,6 @@ def render(config: Config, *, progress: ProgressFn | None = None,
     resumed = len(results)
     finished = {r.id for r in results}
     todo = [t for t in plan.tasks if t.id not in finished]
-    executor = registry.get("executor", config.executor.type).factory(config)
     done = sum(r.samples for r in results)
     running: dict[int, int] = {}  # task id -> points evaluated so far (executor reports)
     sizes = {t.id: t.samples for t in todo}

@@ -19,6 +19,7 @@ the same way. Both count against ``retries`` per task. Workers ignore SIGINT: on
 the parent stops them.
 
 Besides the :class:`~kdpar.executors.base.Executor` protocol, the pool offers
+``start(config)`` (spawn the workers and build their oracles while the parent plans),
 ``on_progress(task_id, points_evaluated)`` (set by the render; called a few times per
 second per running task), ``worker_peak_rss_mb`` (pid -> the worker's peak RSS, MiB,
 reported with each result) and ``retried`` (failed attempts that were retried).
@@ -41,6 +42,7 @@ from kdpar.config import Config, PluginParams
 from kdpar.executors import faults
 from kdpar.executors.base import TaskFn
 from kdpar.log import logger
+from kdpar.memory import live_peak_rss_mb
 from kdpar.registry import Plugin
 from kdpar.samplers.base import Task, TaskResult
 
@@ -73,7 +75,15 @@ def _worker_main(conn) -> None:
             return
         if msg is None:
             return
-        fn, config, task = msg
+        if msg[0] == "warm":
+            try:
+                from kdpar import worker
+
+                worker.worker_objects(msg[1])
+            except Exception:  # the first task reports it, with retries
+                pass
+            continue
+        _, fn, config, task = msg
 
         def report(points: int, task_id: int = task.id) -> None:
             conn.send(("progress", task_id, points, 0.0))
@@ -136,6 +146,14 @@ class ProcessExecutor:
         self.worker_peak_rss_mb: dict[int, float] = {}
         self.retried = 0
 
+    def start(self, config: Config) -> None:
+        """Start the workers and let them build their oracle for ``config`` now (while the
+        parent plans), so that imports and oracle set-up overlap the plan stage."""
+        while len(self._pool) < self.workers:
+            w = self._spawn()
+            with contextlib.suppress(OSError):
+                w.conn.send(("warm", config))
+
     def map(self, fn: TaskFn, config: Config, tasks: Sequence[Task]) -> Iterator[TaskResult]:
         queue = deque(largest_first(tasks))
         budget = faults.RetryBudget(self.retries)
@@ -167,7 +185,7 @@ class ProcessExecutor:
             w = idle.pop() if idle else self._spawn()
             task = queue.popleft()
             try:
-                w.conn.send((fn, config, task))
+                w.conn.send(("task", fn, config, task))
             except (BrokenPipeError, OSError):
                 queue.appendleft(task)  # the worker died before taking it: not the task's fault
                 self._discard(w)
@@ -228,6 +246,9 @@ class ProcessExecutor:
 
     def _shutdown(self, graceful: bool) -> None:
         pool, self._pool = self._pool, []
+        for w, rss in zip(pool, live_peak_rss_mb([w.proc.pid for w in pool]), strict=True):
+            if rss > 0:  # the final peak of every live worker, used or not
+                self.worker_peak_rss_mb[w.proc.pid] = rss
         for w in pool:
             if not graceful:
                 with contextlib.suppress(OSError):

@@ -1,0 +1,164 @@
+"""Parallel rendering benchmarks -> docs/parallel.md.
+
+1. Speed-up of the process pool with 2 workers over 1 on a paper scene at reduced size
+   (kdpar sampler, analytic tracer), wall time of the task stage and of the whole render.
+2. Overhead of a Dask LocalCluster (2 workers) against the process pool (2 workers).
+3. Peak memory vs omega (eq. 1: more subspaces, smaller ones), against a single-subspace
+   render of the same N_T: whole-process-tree and largest-worker peak RSS from stats.json,
+   and the data memory of the largest subspace (its trees and samples, from its counts).
+
+Every image of a section is checked bit-identical to the first (same config hash).
+
+    .venv/bin/python benchmarks/parallel.py [--config configs/three_balls.yaml]
+        [--size 200] [--spp 8] [--repeats 2] [--out docs/parallel.md]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import re
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from kdpar.checkpoint import Checkpoint  # noqa: E402
+from kdpar.config import config_hash, load_config, parse_overrides  # noqa: E402
+from kdpar.render import render  # noqa: E402
+from kdpar.samplers.kdpar import _kernels as K  # noqa: E402
+
+
+def _config(path: str, size: int, spp: int, executor: list[str], extra: list[str] = ()):
+    sets = [f"image.width={size}", f"image.height={size}", f"samples.spp={spp}",
+            "sampler.type=kdpar", *executor, *extra]
+    return load_config(path, parse_overrides(sets)), sets
+
+
+def _run(cfg, repeats: int):
+    """The fastest of ``repeats`` renders (wall), with its stats and pixel buffer."""
+    best = None
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        r = render(cfg)
+        wall = time.perf_counter() - t0
+        if best is None or wall < best[0]:
+            best = (wall, r.stats, r.film.channels["rgb"].copy())
+    return best
+
+
+def _data_mb(results_stats: list[dict], d: int, capacity: int) -> float:
+    """Bytes of the largest subspace's samples and tree, from its counts, with the per-sample
+    and per-node sizes of KdparParams.memory_estimate (coordinates, RGB, error terms, leaf
+    index; node bounds, floats, ints, sample slots)."""
+    per_sample = (d + 3 + 1 + 4 + 1) * 8 + 1 + 1
+    per_node = (3 * d + K.NF) * 8 + K.NI * 8 + (capacity + 1) * 8 + 4 * 8
+    worst = max((s.get("real_samples", 0) + s.get("fake_samples", 0)) * per_sample
+                + 2 * s.get("leaves", 0) * per_node for s in results_stats)
+    return worst / 2**20
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--config", default="configs/three_balls.yaml")
+    ap.add_argument("--size", type=int, default=200)
+    ap.add_argument("--spp", type=int, default=8)
+    ap.add_argument("--repeats", type=int, default=2)
+    ap.add_argument("--omegas", default="0,0.25,0.5,1")
+    ap.add_argument("--out", default=str(ROOT / "docs" / "parallel.md"))
+    args = ap.parse_args()
+    os.chdir(ROOT)
+    lines = [f"    .venv/bin/python benchmarks/parallel.py --config {args.config} "
+             f"--size {args.size} --spp {args.spp} --repeats {args.repeats} "
+             f"--omegas {args.omegas}", ""]
+    load0 = os.getloadavg()
+
+    # warm-up: numba kernels loaded (or compiled into the cache) before anything is timed
+    render(_config(args.config, 16, 2, ["executor.type=serial"])[0])
+
+    # 1 + 2: speed-up and dask overhead
+    runs = {}
+    ref = None
+    for label, ex in [("process, 1 worker", ["executor.type=process", "executor.workers=1"]),
+                      ("process, 2 workers", ["executor.type=process", "executor.workers=2"]),
+                      ("dask LocalCluster, 2 workers", ["executor.type=dask",
+                                                        "executor.workers=2"])]:
+        cfg, _ = _config(args.config, args.size, args.spp, ex)
+        wall, stats, buf = _run(cfg, args.repeats)
+        if ref is None:
+            ref = (config_hash(cfg), buf)
+        identical = config_hash(cfg) == ref[0] and np.array_equal(buf, ref[1]) \
+            and buf.tobytes() == ref[1].tobytes()
+        runs[label] = (wall, stats, identical)
+        print(f"{label}: {wall:.2f} s", flush=True)
+    s1 = runs["process, 1 worker"]
+    s2 = runs["process, 2 workers"]
+    sd = runs["dask LocalCluster, 2 workers"]
+    st = s1[1]
+    lines += [f"Scene `{args.config}` at {args.size}x{args.size}, {args.spp} spp "
+              f"(N_T = {st['N_T']}), kdpar sampler, {st['tasks']} subspaces "
+              f"(N_Delta), oracle `{st['oracle']}`, dimensions {'/'.join(st['dimensions'])}; "
+              f"best of {args.repeats}; {os.cpu_count()} cores, {platform.processor() or '?'}; "
+              f"load average before: {load0[0]:.2f} (the machine is shared).", "",
+              "| executor | wall s | task stage s | task CPU s | speed-up (wall) | "
+              "speed-up (tasks) | peak RSS tree MiB | peak RSS worker MiB | bit-identical |",
+              "|---|---|---|---|---|---|---|---|---|"]
+    for label, (wall, stats, same) in runs.items():
+        lines.append(f"| {label} | {wall:.2f} | {stats['stages_s']['tasks']:.2f} | "
+                     f"{stats['stages_s']['task_cpu']:.2f} | {s1[0] / wall:.2f}x | "
+                     f"{s1[1]['stages_s']['tasks'] / stats['stages_s']['tasks']:.2f}x | "
+                     f"{stats['peak_rss_mb']:.0f} | {stats['peak_rss_worker_mb']:.0f} | "
+                     f"{'yes' if same else 'NO'} |")
+    lines += ["", f"Speed-up of 2 workers over 1: **{s1[0] / s2[0]:.2f}x** wall, "
+              f"{s1[1]['stages_s']['tasks'] / s2[1]['stages_s']['tasks']:.2f}x on the task "
+              f"stage. Dask LocalCluster vs the process pool (2 workers each): "
+              f"**{sd[0] / s2[0]:.2f}x** the wall time ({sd[0] - s2[0]:+.2f} s, cluster start "
+              "and shutdown included).", ""]
+
+    # 3: memory vs omega
+    lines += ["Peak memory vs omega (process pool, 2 workers; `sampler.M_c` = N_T / 16 so "
+              "that eq. 1 spreads N_Delta over the range, `sampler.min_subspaces=1`; "
+              "omega = 0 gives a single subspace: the single-tree render of the same N_T):", "",
+              "| omega | N_Delta | peak RSS tree MiB | peak RSS worker MiB | "
+              "data memory of the largest subspace MiB |", "|---|---|---|---|---|"]
+    n_t = args.size * args.size * args.spp
+    for omega in [float(w) for w in args.omegas.split(",")]:
+        cfg, _ = _config(args.config, args.size, args.spp,
+                         ["executor.type=process", "executor.workers=2"],
+                         [f"sampler.omega={omega}", f"sampler.M_c={n_t / 16}",
+                          "sampler.min_subspaces=1"])
+        with tempfile.TemporaryDirectory() as tmp:
+            t0 = time.perf_counter()
+            r = render(cfg, checkpoint=Path(tmp))  # the checkpoint keeps per-task stats
+            wall = time.perf_counter() - t0
+            done = Checkpoint(Path(tmp), config_hash(cfg)).load_results(set(range(10**6)))
+        per_task = [res.stats for res in done.values()]
+        data = _data_mb(per_task, len(r.stats["dimensions"]), cfg.sampler.refine_capacity)
+        lines.append(f"| {omega:g} | {r.stats['tasks']} | {r.stats['peak_rss_mb']:.0f} | "
+                     f"{r.stats['peak_rss_worker_mb']:.0f} | {data:.2f} |")
+        print(f"omega {omega}: {r.stats['tasks']} subspaces, {wall:.1f} s", flush=True)
+    out = Path(args.out)
+    out.write_text(_doc(out.read_text() if out.exists() else "", lines))
+    print(f"wrote {out}")
+
+
+START, END = "<!-- benchmark:start -->", "<!-- benchmark:end -->"
+
+
+def _doc(text: str, lines: list[str]) -> str:
+    """``text`` with its measured section (between the markers) replaced by ``lines``."""
+    block = "\n".join([START, *lines, END])
+    if START in text and END in text:
+        return re.sub(re.escape(START) + ".*?" + re.escape(END), lambda _: block, text,
+                      flags=re.S)
+    return text + ("\n" if text else "") + block + "\n"
+
+
+if __name__ == "__main__":
+    main()
