@@ -125,10 +125,20 @@ def mesh_rates(n_ours: int, n_trimesh: int, repeats: int) -> dict:
     return out
 
 
+def cpu_name() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
 def report(rows: list[tuple], mesh: dict, args) -> str:
     lines = [
         f"Measured by `.venv/bin/python benchmarks/tracer.py{' --quick' if args.quick else ''}`"
-        f" on {platform.machine()} ({platform.processor() or 'cpu'}), one process, one "
+        f" on {cpu_name()}, one process, one "
         f"core, numba {__import__('numba').__version__}, load average {os.getloadavg()[0]:.1f} "
         f"on {os.cpu_count()} CPUs; rates are per CPU second (best of the repeats); "
         f"{args.samples} uniform random points per scene.", "",

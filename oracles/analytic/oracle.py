@@ -14,7 +14,8 @@ scene needs it):
   pixels; the ray of ``(x, y)`` has direction ``forward + (2x-1) tan(fov/2) aspect right
   + (1-2y) tan(fov/2) up``.
 * ``t`` (only if something moves and the shutter is open) -> scene time
-  ``open + t (close - open)``; objects move linearly, ``rest + velocity * time``.
+  ``open + t (close - open)``; objects move linearly, ``rest + velocity * time``, and
+  their checker textures move with them.
 * ``lens_u, lens_v`` (only if ``aperture > 0``) -> the Shirley-Chiu concentric disk of
   radius ``aperture`` in the lens plane; the ray passes through the pinhole ray's point
   on the focal plane (distance ``focus_distance`` along ``forward``).
