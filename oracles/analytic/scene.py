@@ -195,8 +195,8 @@ def field_path(loc: tuple) -> str:
     loc = list(loc)
     if len(loc) > 2 and loc[0] in TAGGED and loc[2] in TAGGED[loc[0]]:
         del loc[2]
-    for i, p in enumerate(loc):
-        if isinstance(p, int) and not (i >= 1 and loc[0] == "materials" and i == 1):
+    for p in loc:
+        if isinstance(p, int):
             if parts:
                 parts[-1] += f"[{p}]"
             else:
