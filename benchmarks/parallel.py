@@ -19,6 +19,7 @@ import argparse
 import os
 import platform
 import re
+import resource
 import sys
 import tempfile
 import time
@@ -45,12 +46,21 @@ def _run(cfg, repeats: int):
     """The fastest of ``repeats`` renders (wall), with its stats and pixel buffer."""
     best = None
     for _ in range(repeats):
+        c0 = _cpu()
         t0 = time.perf_counter()
         r = render(cfg)
         wall = time.perf_counter() - t0
+        cpu = _cpu() - c0
         if best is None or wall < best[0]:
-            best = (wall, r.stats, r.film.channels["rgb"].copy())
+            best = (wall, r.stats, r.film.channels["rgb"].copy(), cpu)
     return best
+
+
+def _cpu() -> float:
+    """CPU seconds (user + system) of this process and of its finished descendants."""
+    me = resource.getrusage(resource.RUSAGE_SELF)
+    kids = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
 
 
 def _data_mb(results_stats: list[dict], d: int, capacity: int) -> float:
@@ -90,12 +100,12 @@ def main() -> None:
                       ("dask LocalCluster, 2 workers", ["executor.type=dask",
                                                         "executor.workers=2"])]:
         cfg, _ = _config(args.config, args.size, args.spp, ex)
-        wall, stats, buf = _run(cfg, args.repeats)
+        wall, stats, buf, cpu = _run(cfg, args.repeats)
         if ref is None:
             ref = (config_hash(cfg), buf)
         identical = config_hash(cfg) == ref[0] and np.array_equal(buf, ref[1]) \
             and buf.tobytes() == ref[1].tobytes()
-        runs[label] = (wall, stats, identical)
+        runs[label] = (wall, stats, identical, cpu)
         print(f"{label}: {wall:.2f} s", flush=True)
     s1 = runs["process, 1 worker"]
     s2 = runs["process, 2 workers"]
@@ -106,12 +116,14 @@ def main() -> None:
               f"(N_Delta), oracle `{st['oracle']}`, dimensions {'/'.join(st['dimensions'])}; "
               f"best of {args.repeats}; {os.cpu_count()} cores, {platform.processor() or '?'}; "
               f"load average before: {load0[0]:.2f} (the machine is shared).", "",
-              "| executor | wall s | task stage s | task CPU s | speed-up (wall) | "
-              "speed-up (tasks) | peak RSS tree MiB | peak RSS worker MiB | bit-identical |",
-              "|---|---|---|---|---|---|---|---|---|"]
-    for label, (wall, stats, same) in runs.items():
+              "| executor | wall s | task stage s | sum of task walls s | CPU s (all "
+              "processes) | cores obtained | speed-up (wall) | speed-up (tasks) | "
+              "peak RSS tree MiB | peak RSS worker MiB | bit-identical |",
+              "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for label, (wall, stats, same, cpu) in runs.items():
         lines.append(f"| {label} | {wall:.2f} | {stats['stages_s']['tasks']:.2f} | "
-                     f"{stats['stages_s']['task_cpu']:.2f} | {s1[0] / wall:.2f}x | "
+                     f"{stats['stages_s']['task_cpu']:.2f} | {cpu:.2f} | {cpu / wall:.2f} | "
+                     f"{s1[0] / wall:.2f}x | "
                      f"{s1[1]['stages_s']['tasks'] / stats['stages_s']['tasks']:.2f}x | "
                      f"{stats['peak_rss_mb']:.0f} | {stats['peak_rss_worker_mb']:.0f} | "
                      f"{'yes' if same else 'NO'} |")

@@ -3,6 +3,7 @@ started here on 127.0.0.1; scene files reach workers as bytes; a lost worker is 
 
 from __future__ import annotations
 
+import contextlib
 import shutil
 import socket
 import sys
@@ -114,20 +115,20 @@ def test_local_cluster_oracle_raising_fails_naming_task_and_batch(tmp_path, monk
     assert "task_000001.json" not in {p.name for p in (out / "checkpoint").glob("*.json")}
 
 
-@pytest.fixture
-def dask_cluster(tmp_path):
-    """A ``dask scheduler`` and two ``dask worker`` processes on 127.0.0.1 (torn down)."""
+@contextlib.contextmanager
+def external_cluster(folder: Path, extra_env: dict | None = None):
+    """A ``dask scheduler`` and two ``dask worker`` processes on 127.0.0.1, started in
+    ``folder`` (not the client's), always torn down."""
     port = free_port()
     address = f"tcp://127.0.0.1:{port}"
     bindir = Path(sys.executable).parent
-    env = {"NUMBA_NUM_THREADS": "1", "DASK_DISTRIBUTED__WORKER__DAEMON": "False"}
-    work = tmp_path / "workers"  # not the client's folder
-    work.mkdir()
+    env = {"NUMBA_NUM_THREADS": "1", **(extra_env or {})}
+    folder.mkdir(parents=True, exist_ok=True)
     with started([str(bindir / "dask"), "scheduler", "--host", "127.0.0.1", "--port",
-                  str(port), "--no-dashboard"], env, cwd=work) as sched:
+                  str(port), "--no-dashboard"], env, cwd=folder) as sched:
         with started([str(bindir / "dask"), "worker", address, "--nthreads", "1",
                       "--nworkers", "2", "--host", "127.0.0.1", "--no-dashboard",
-                      "--local-directory", str(work)], env, cwd=work) as workers:
+                      "--local-directory", str(folder)], env, cwd=folder) as workers:
             from distributed import Client
 
             with Client(address, timeout=30) as client:
@@ -135,6 +136,12 @@ def dask_cluster(tmp_path):
                 assert len(client.scheduler_info()["workers"]) == 2
             assert sched.poll() is None and workers.poll() is None
             yield address
+
+
+@pytest.fixture
+def dask_cluster(tmp_path):
+    with external_cluster(tmp_path / "workers") as address:
+        yield address
 
 
 def test_external_scheduler_is_bit_identical(tmp_path, dask_cluster):
@@ -155,3 +162,15 @@ def test_external_scheduler_ships_the_scene_files(tmp_path, dask_cluster):
     buf, _, stats = render_to(cfg, out)
     assert_bit_identical(buf, ref_buf)
     assert len(stats["dimensions"]) == 2
+
+
+@pytest.mark.slow
+def test_external_cluster_survives_a_lost_worker(tmp_path):
+    ref_buf, _, _ = render_to(make_config(tmp_path / "s", oracle="faulty"), tmp_path / "s")
+    fault = fault_env(mode="kill", row=40, once=str(tmp_path / "killed"))
+    with external_cluster(tmp_path / "workers", fault) as address:
+        out = tmp_path / "d"
+        cfg = make_config(out, oracle="faulty", executor={"type": "dask", "address": address})
+        buf, _, _ = render_to(cfg, out)
+    assert (tmp_path / "killed").exists()
+    assert_bit_identical(buf, ref_buf)

@@ -68,3 +68,26 @@ def test_kdpar_sampler_is_bit_identical_across_executors_and_resume(tmp_path):
     assert stats["oracle_evaluations"] == ref_stats["oracle_evaluations"]
     assert_bit_identical(buf, ref_buf)
     assert_bit_identical(exr, ref_exr)
+
+
+def test_workers_are_single_threaded_and_build_their_oracle_once(tmp_path):
+    from kdpar.executors.process import ProcessExecutor
+    from kdpar.samplers.base import Task
+    from tests.support.probe import probe
+
+    cfg = make_config(tmp_path)
+    ex = ProcessExecutor(workers=2)
+    try:
+        ex.start(cfg)
+        tasks = [Task(id=i, samples=10 + i) for i in range(8)]
+        got = [r.stats | {"id": r.id} for r in ex.map(probe, cfg, tasks)]
+    finally:
+        ex.close()
+    assert sorted(g["id"] for g in got) == list(range(8))
+    assert all(g["env"] == "1" and g["numba_threads"] == 1 for g in got)
+    by_pid: dict = {}
+    for g in got:
+        by_pid.setdefault(g["pid"], set()).add(g["oracle"])
+    assert len(by_pid) == 2  # both workers took tasks
+    assert all(len(oracles) == 1 for oracles in by_pid.values())  # one oracle per process
+    assert set(ex.worker_peak_rss_mb) == set(by_pid)
