@@ -14,7 +14,7 @@ parameter                 default    meaning
                                      (0 = the paper's eq. 9)
 ``refine_capacity``       8          U_Omega of the sub kd-trees (paper: 4-8)
 ``rho``                   0.5        eq. 4 rho (paper: 0.5-0.75)
-``nonimage_extent``       8.0        pixel units a non-image dimension spans in the metric
+``nonimage_extent``       4.0        pixel units a non-image dimension spans in the metric
 ``dart_tries``            8          Poisson candidates per dart; then the best candidate
 ``batch_size``            64         B: darts per oracle call (B = 1 is the paper's loop)
 ``eps0``                  0.02       eq. 5 guard: |f - f~| / (f~ + eps0)
@@ -34,6 +34,7 @@ parameter                 default    meaning
 ``outlier_k``             8          group size (leader + k nearest neighbours)
 ``outlier_tau``           3.0        difference > tau x group variance ...
 ``outlier_floor``         20.0       ... and > floor x (neighbours' mean + eps0)
+``final_split_extent``    1.0        nonimage_extent of the metric of the final split (§6)
 ``sheared``               false      §6.2 spread leaves along their motion path
 ``shear_steps``           16         time slices of a sheared leaf (at most)
 ========================  =========  ===================================================

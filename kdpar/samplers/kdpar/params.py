@@ -25,7 +25,7 @@ class KdparParams(PluginParams):
     # refine (section 5)
     refine_capacity: int = Field(default=8, ge=2, le=64, description="U_Omega of refine")
     rho: float = Field(default=0.5, gt=0.0, le=1.0, description="eq. 4 rho")
-    nonimage_extent: float = Field(default=8.0, gt=0.0,
+    nonimage_extent: float = Field(default=4.0, gt=0.0,
                                    description="pixel units spanned by a non-image dimension")
     dart_tries: int = Field(default=8, ge=1, le=1000)
     batch_size: int = Field(default=64, ge=1, description="B: darts per oracle call")
@@ -51,6 +51,8 @@ class KdparParams(PluginParams):
     outlier_k: int = Field(default=8, ge=2, le=64)
     outlier_tau: float = Field(default=3.0, gt=0.0)
     outlier_floor: float = Field(default=20.0, ge=0.0)
+    final_split_extent: float = Field(default=1.0, gt=0.0,
+                                      description="nonimage_extent of the final split")
     sheared: bool = False
     shear_steps: int = Field(default=16, ge=1, le=256)
 

@@ -1,7 +1,10 @@
 """Section 6, reconstruct: one refined subspace -> its sub-image.
 
 1. Every inner leaf is split until it holds one sample (geometry only; children keep the
-   error and anisotropic vector of their parent). Band leaves are clipped away.
+   error and anisotropic vector of their parent), along the longest dimension of a metric
+   in which non-image dimensions span ``final_split_extent`` pixels (eq. 10 integrates them
+   out, so a split along x or y localises a value in the image, one along t does not).
+   Band leaves are clipped away.
 2. Noise removal (§6.1, after DeCoro et al.): each real sample leads a group with its k
    nearest neighbours (sampling metric). The group's variance is the mean absolute
    difference of its members from the group mean; the leader is an outlier when its own
@@ -90,8 +93,10 @@ def reconstruct(config: Config, tree: Tree, lo: np.ndarray, hi: np.ndarray,
     tree.nfl[inner, K.ERR] = tree.nfl[inner, K.ERR] / vol      # error per unit volume (AOV)
     n_real = int(tree.nin[inner, K.NSAMP].sum())
     tree.reserve(0, 2 * n_real + 2)
+    split_scale = tree.scale.copy()
+    split_scale[2:] *= p.final_split_extent / p.nonimage_extent
     K.final_split(tree.lo, tree.hi, tree.aniso, tree.nin, tree.nfl, tree.slots, tree.pts,
-                  tree.cnt, tree.scale)
+                  tree.cnt, split_scale)
     leaves = tree.leaves(band=False)
     ns = tree.nin[leaves, K.NSAMP]
     leaves = leaves[ns > 0]
