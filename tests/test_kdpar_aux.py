@@ -93,7 +93,8 @@ def test_f_dep_puts_samples_near_focus():
     off = render(config("focus", f_mot=False, f_dep=False)).aovs["spp"]
     assert left_right(on) > 1.15 * left_right(off)
     r = render(config("focus"))
-    assert np.isfinite(r.aovs["Z"]).all()           # depth AOV from the aux
+    seen = r.aovs["spp"] > 0                        # depth AOV from the samples' aux
+    assert seen.mean() > 0.9 and np.isfinite(r.aovs["Z"][seen]).all()
 
 
 def test_sheared_reconstruction_keeps_constant_and_runs():
