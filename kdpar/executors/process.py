@@ -76,12 +76,7 @@ def _worker_main(conn) -> None:
         if msg is None:
             return
         if msg[0] == "warm":
-            try:
-                from kdpar import worker
-
-                worker.worker_objects(msg[1])
-            except Exception:  # the first task reports it, with retries
-                pass
+            _warm(msg[1])
             continue
         _, fn, config, task = msg
 
@@ -94,6 +89,20 @@ def _worker_main(conn) -> None:
             conn.send((kind, task.id, out, faults.peak_rss_mb()))
         except (BrokenPipeError, OSError):
             return
+
+
+def _warm(config: Config) -> None:
+    """Build this worker's oracle and evaluate one point, so that imports and jitted
+    kernels are loaded before the first task (oracles are pure: nothing else changes)."""
+    try:
+        import numpy as np
+
+        from kdpar import worker
+
+        oracle, _ = worker.worker_objects(config)
+        oracle.evaluate(np.full((1, len(oracle.dimensions)), 0.5))
+    except Exception:  # the first task meets it again, and reports it with retries
+        pass
 
 
 @contextlib.contextmanager
