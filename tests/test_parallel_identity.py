@@ -59,8 +59,7 @@ def test_kdpar_sampler_is_bit_identical_across_executors_and_resume(tmp_path):
             raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
-        render_to(cfg(out, {"type": "process", "workers": 2}), out, checkpoint=out / "ck",
-                  progress=stop)
+        render_to(cfg(out, {"type": "serial"}), out, checkpoint=out / "ck", progress=stop)
     buf, exr, stats = render_to(cfg(out, {"type": "process", "workers": 2}), out,
                                 checkpoint=out / "ck", resume=True)
     assert stats["resumed_tasks"] >= 3 and stats["tasks"] == n

@@ -14,8 +14,8 @@ TASK = N_T // 4
 
 
 def test_progress_is_fed_per_batch_by_all_workers(tmp_path, monkeypatch):
-    # 0.3 s per 65536-point batch: a task (4 batches) reports while it runs
-    for k, v in fault_env(mode="sleep", seconds=0.3).items():
+    # >= 0.12 s per 65536-point batch: a task (4 batches) reports while it runs
+    for k, v in fault_env(mode="sleep", seconds=0.12).items():
         monkeypatch.setenv(k, v)
     calls = []
     stream = io.StringIO()
