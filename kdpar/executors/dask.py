@@ -31,6 +31,7 @@ LocalCluster is shut down.
 from __future__ import annotations
 
 import os
+import socket
 import uuid
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any, Literal
@@ -57,7 +58,7 @@ class DaskParams(PluginParams):
 
 
 def run_remote(fn: TaskFn, bundle: dict[str, Any], task: Task, plugins: str) -> tuple:
-    """What a Dask worker runs: ``(kind, TaskResult | Failure, peak RSS MiB, pid)``."""
+    """What a Dask worker runs: ``(kind, TaskResult | Failure, peak RSS MiB, host:pid)``."""
     if "numba" not in __import__("sys").modules:
         faults.single_threaded_numba()
     if plugins and not os.environ.get(PLUGINS_ENV):
@@ -71,7 +72,7 @@ def run_remote(fn: TaskFn, bundle: dict[str, Any], task: Task, plugins: str) -> 
     else:
         out = faults.run_guarded(fn, config, task)
     kind = "failed" if isinstance(out, faults.Failure) else "done"
-    return kind, out, faults.peak_rss_mb(), os.getpid()
+    return kind, out, faults.peak_rss_mb(), f"{socket.gethostname()}:{os.getpid()}"
 
 
 class DaskExecutor:
