@@ -161,12 +161,19 @@ def _split_median(lo, hi, aniso, nin, nfl, slots, pts, cnt, scale, node):
     lens = (hi[node] - lo[node]) * scale
     vals = np.empty(n)
     for _ in range(d):
-        dim = int(np.argmax(lens))
+        dim = 0
+        for j in range(1, d):
+            if lens[j] > lens[dim]:
+                dim = j
         if lens[dim] < 0.0:
             break
-        for q in range(n):
-            vals[q] = pts[slots[node, q], dim]
-        vals.sort()
+        for q in range(n):                       # insertion sort (n <= U + 1 is small)
+            x = pts[slots[node, q], dim]
+            i = q
+            while i > 0 and vals[i - 1] > x:
+                vals[i] = vals[i - 1]
+                i -= 1
+            vals[i] = x
         k = n // 2
         a = vals[k - 1]
         b = vals[k]
@@ -284,8 +291,8 @@ def _dart(lo, hi, aniso, nin, nfl, slots, pts, cnt, scale, prm, blo, bhi, r, ani
     for _ in range(max(tries, 1)):
         for j in range(d):
             x = blo[j] + _rand(state) * (bhi[j] - blo[j])
-            if x >= bhi[j]:
-                x = np.nextafter(bhi[j], blo[j])
+            if x >= bhi[j]:                      # rounding: stay inside [lo, hi)
+                x = blo[j] + 0.5 * (bhi[j] - blo[j])
             cand[j] = x
         dm = _min_dist(lo, hi, nin, nfl, slots, pts, scale, cand, r, u, c_aniso,
                        max(bestd, 0.0), stack)
@@ -488,7 +495,7 @@ def update_leaves(lo, hi, aniso, nin, nfl, slots, lum, kind, aux, cnt, hkey, hvo
 @njit(cache=True)
 def final_split(lo, hi, aniso, nin, nfl, slots, pts, cnt, scale):
     """§6: split every inner leaf until it holds one sample (values copied to children)."""
-    stack = np.empty(max(cnt[C_NODES], 16) + 64, np.int64)
+    stack = np.empty(cnt[C_NODES] + pts.shape[0] + 64, np.int64)   # >= the leaf count
     top = 0
     for node in range(cnt[C_NODES]):
         if nin[node, SPLIT] < 0 and nin[node, BAND] == 0 and nin[node, NSAMP] > 1:
@@ -503,8 +510,6 @@ def final_split(lo, hi, aniso, nin, nfl, slots, pts, cnt, scale):
         for ch in (c, c + 1):
             nin[ch, NEW] = 0
             if nin[ch, NSAMP] > 1:
-                if top >= stack.shape[0]:
-                    stack = np.concatenate((stack, np.empty(stack.shape[0], np.int64)))
                 stack[top] = ch
                 top += 1
 
