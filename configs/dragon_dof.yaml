@@ -7,3 +7,9 @@ sampler: {type: sobol}
 executor: {type: serial}
 output: {dir: ../out/dragon_dof}
 seed: 0
+regression:
+  reference: refs/scenes/dragon_dof_96.exr
+  overrides: {image.width: 96, image.height: 96, samples.spp: 32, executor.type: serial}
+  metric: relmse
+  max: 0.0022   # 1.5 x the worst of 16 seeds (benchmarks/regression_bounds.py)
+  reference_spp: 1024

@@ -7,3 +7,9 @@ sampler: {type: sobol}
 executor: {type: serial}
 output: {dir: ../out/street}
 seed: 0
+regression:
+  reference: refs/scenes/street_64.exr
+  overrides: {image.width: 64, image.height: 64, samples.spp: 64, executor.type: serial}
+  metric: relmse
+  max: 0.0011   # 1.5 x the worst of 16 seeds (benchmarks/regression_bounds.py)
+  reference_spp: 1024

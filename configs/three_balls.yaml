@@ -7,3 +7,9 @@ sampler: {type: sobol}
 executor: {type: serial}
 output: {dir: ../out/three_balls}
 seed: 0
+regression:
+  reference: refs/scenes/three_balls_64.exr
+  overrides: {image.width: 64, image.height: 64, samples.spp: 64, executor.type: serial}
+  metric: relmse
+  max: 8.9e-05   # 1.5 x the worst of 16 seeds (benchmarks/regression_bounds.py)
+  reference_spp: 1024

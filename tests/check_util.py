@@ -32,8 +32,10 @@ def copy_config(name: str, dest: Path, *, copy_reference: bool = True,
             scene_raw = yaml.safe_load(scene.read_text())
             scene_edit(scene_raw)
             dest.mkdir(parents=True, exist_ok=True)
-            (dest / scene.name).write_text(yaml.safe_dump(scene_raw, sort_keys=False))
-            raw["scene"] = scene.name
+            # not scene.name: a scene and its config may share a name (three_balls.yaml)
+            scene_copy = f"scene_{scene.name}"
+            (dest / scene_copy).write_text(yaml.safe_dump(scene_raw, sort_keys=False))
+            raw["scene"] = scene_copy
     ref_src = (src.parent / raw["regression"]["reference"]).resolve()
     dest.mkdir(parents=True, exist_ok=True)
     ref_dst = dest / "refs" / ref_src.name
