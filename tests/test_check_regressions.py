@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from kdpar import sanitize
+from kdpar import sanitize, worker
 from kdpar.check import load_target, run_check
 from kdpar.samplers import sobol
 from tests.check_util import copy_config
@@ -139,3 +139,23 @@ def test_three_balls_lost_shutter_and_mirrored_camera_fail(tmp_path, monkeypatch
     mirrored = check(cfg, tmp_path / "mirrored")
     for res in (lost, mirrored):
         assert not res.passed and res.value > 10 * res.bound, res.line()
+
+
+@pytest.mark.slow
+def test_dragon_broken_bvh_fails(tmp_path, monkeypatch):
+    # a classic BVH bug: the leaves index the triangles in build order, but the triangles
+    # were never reordered (the permutation is lost)
+    from oracles.analytic import bvh
+
+    cfg = copy_config("dragon_dof.yaml", tmp_path)
+    assert check(cfg, tmp_path / "ok").passed
+    original = bvh.build
+
+    def unpermuted(tri):
+        perm, nodes = original(tri)
+        return np.arange(len(perm)), nodes
+
+    monkeypatch.setattr(bvh, "build", unpermuted)
+    worker.close_all()  # the serial executor's process keeps the oracle of the last render
+    res = check(cfg, tmp_path / "broken")
+    assert not res.passed and res.value > 2 * res.bound, res.line()
