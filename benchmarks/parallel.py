@@ -20,6 +20,7 @@ import os
 import platform
 import re
 import resource
+import subprocess
 import sys
 import tempfile
 import time
@@ -74,6 +75,24 @@ def _data_mb(results_stats: list[dict], d: int, capacity: int) -> float:
     return worst / 2**20
 
 
+PROBE = "sum(range(6 * 10**7))"
+
+
+def machine_probe() -> float:
+    """Throughput ratio of two concurrent CPU-bound Python processes over one: the speed-up
+    this machine offers right now (1.0 on one free core, 2.0 on two idle ones)."""
+    def run(n: int) -> float:
+        t0 = time.perf_counter()
+        procs = [subprocess.Popen([sys.executable, "-c", PROBE]) for _ in range(n)]
+        for p in procs:
+            p.wait()
+        return time.perf_counter() - t0
+
+    one = min(run(1) for _ in range(2))
+    two = min(run(2) for _ in range(2))
+    return 2 * one / two
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--config", default="configs/three_balls.yaml")
@@ -88,6 +107,7 @@ def main() -> None:
              f"--size {args.size} --spp {args.spp} --repeats {args.repeats} "
              f"--omegas {args.omegas}", ""]
     load0 = os.getloadavg()
+    probe0 = machine_probe()
 
     # warm-up: numba kernels loaded (or compiled into the cache) before anything is timed
     render(_config(args.config, 16, 2, ["executor.type=serial"])[0])
@@ -127,7 +147,11 @@ def main() -> None:
                      f"{s1[1]['stages_s']['tasks'] / stats['stages_s']['tasks']:.2f}x | "
                      f"{stats['peak_rss_mb']:.0f} | {stats['peak_rss_worker_mb']:.0f} | "
                      f"{'yes' if same else 'NO'} |")
-    lines += ["", f"Speed-up of 2 workers over 1: **{s1[0] / s2[0]:.2f}x** wall, "
+    probe1 = machine_probe()
+    lines += ["", f"Machine probe (two CPU-bound Python processes against one, the speed-up "
+              f"the machine offered): {probe0:.2f}x before, {probe1:.2f}x after; load average "
+              f"after: {os.getloadavg()[0]:.2f}.",
+              "", f"Speed-up of 2 workers over 1: **{s1[0] / s2[0]:.2f}x** wall, "
               f"{s1[1]['stages_s']['tasks'] / s2[1]['stages_s']['tasks']:.2f}x on the task "
               f"stage. Dask LocalCluster vs the process pool (2 workers each): "
               f"**{sd[0] / s2[0]:.2f}x** the wall time ({sd[0] - s2[0]:+.2f} s, cluster start "
@@ -135,16 +159,20 @@ def main() -> None:
 
     # 3: memory vs omega
     lines += ["Peak memory vs omega (process pool, 2 workers; `sampler.M_c` = N_T / 16 so "
-              "that eq. 1 spreads N_Delta over the range, `sampler.min_subspaces=1`; "
-              "omega = 0 gives a single subspace: the single-tree render of the same N_T):", "",
+              "that eq. 1 spreads N_Delta over the range, `sampler.min_subspaces=1`; the "
+              "N_I >= 1 % N_T clamp keeps N_Delta >= N_T / 100 / U_Omega at small omega; "
+              "the last row is one subspace (omega = 0 and `sampler.initial_fraction_min=0`"
+              ": N_I = U_Omega), the single-tree render of the same N_T):", "",
               "| omega | N_Delta | peak RSS tree MiB | peak RSS worker MiB | "
               "data memory of the largest subspace MiB |", "|---|---|---|---|---|"]
     n_t = args.size * args.size * args.spp
-    for omega in [float(w) for w in args.omegas.split(",")]:
+    rows = [(float(w), []) for w in args.omegas.split(",")]
+    rows.append((0.0, ["sampler.initial_fraction_min=0"]))
+    for omega, more in rows:
         cfg, _ = _config(args.config, args.size, args.spp,
                          ["executor.type=process", "executor.workers=2"],
                          [f"sampler.omega={omega}", f"sampler.M_c={n_t / 16}",
-                          "sampler.min_subspaces=1"])
+                          "sampler.min_subspaces=1", *more])
         with tempfile.TemporaryDirectory() as tmp:
             t0 = time.perf_counter()
             r = render(cfg, checkpoint=Path(tmp))  # the checkpoint keeps per-task stats
@@ -152,7 +180,8 @@ def main() -> None:
             done = Checkpoint(Path(tmp), config_hash(cfg)).load_results(set(range(10**6)))
         per_task = [res.stats for res in done.values()]
         data = _data_mb(per_task, len(r.stats["dimensions"]), cfg.sampler.refine_capacity)
-        lines.append(f"| {omega:g} | {r.stats['tasks']} | {r.stats['peak_rss_mb']:.0f} | "
+        label = f"{omega:g} (single subspace)" if more else f"{omega:g}"
+        lines.append(f"| {label} | {r.stats['tasks']} | {r.stats['peak_rss_mb']:.0f} | "
                      f"{r.stats['peak_rss_worker_mb']:.0f} | {data:.2f} |")
         print(f"omega {omega}: {r.stats['tasks']} subspaces, {wall:.1f} s", flush=True)
     out = Path(args.out)
