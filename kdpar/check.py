@@ -22,7 +22,8 @@ References, made only by ``kdpar check CONFIG --update`` (never silently):
 
 * closed-form oracles (:class:`kdpar.oracle.ExactOracle`): the exact image, float32 EXR;
 * any other oracle: ``reference_spp`` Sobol samples per pixel drawn from the reference
-  stream (independent of every render's, see :mod:`kdpar.seeding`), half-float EXR;
+  stream (independent of every render's, see :mod:`kdpar.seeding`), half-float EXR
+  (float32 if a value would overflow half);
 * ``exact: true``: the reduced render itself, as a float32 EXR or, for a ``.sha256``
   reference, the sha256 of its C-ordered float32 ``(H, W, 3)`` buffer. A render is a pure
   function of config and seed, so this holds on one machine; across CPUs the last bits of
@@ -54,6 +55,7 @@ from kdpar.errors import UserError
 CHECK_FAILED = 3  # exit status of ``kdpar check`` when a check fails (2: a user error)
 REFERENCE_SAMPLER = "sobol"
 SUFFIXES = (".exr", ".sha256")
+HALF_MAX = 65000.0  # below float16's largest finite value, 65504
 
 
 @dataclass(frozen=True)
@@ -287,8 +289,9 @@ def update_reference(target: CheckTarget) -> str:
         return how
     how = f"{REFERENCE_SAMPLER} {reg.reference_spp} spp (reference stream)"
     ref_cfg = reference_config(cfg, reg.reference_spp, REFERENCE_SAMPLER)
-    write_exr(out, render(ref_cfg).image, metadata={**meta, "kdpar:reference": how},
-              half=True)
+    image = render(ref_cfg).image
+    half = bool(np.all(np.abs(image) < HALF_MAX))  # else float32: half would overflow
+    write_exr(out, image, metadata={**meta, "kdpar:reference": how}, half=half)
     return how
 
 
