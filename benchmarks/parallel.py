@@ -93,6 +93,38 @@ def machine_probe() -> float:
     return 2 * one / two
 
 
+def _schedstat(pid: int) -> tuple[float, float]:
+    """Seconds on a CPU and seconds runnable but waiting for one (``/proc/PID/schedstat``)."""
+    with open(f"/proc/{pid}/schedstat") as f:
+        on, wait, _ = f.read().split()
+    return int(on) / 1e9, int(wait) / 1e9
+
+
+def task_stage(cfg, workers: int) -> tuple[float, float, float]:
+    """The task stage alone on a started, warmed pool: wall, and the workers' summed
+    on-CPU and run-queue-wait seconds (waiting = other programs held the cores)."""
+    from kdpar import worker
+    from kdpar.executors.process import ProcessExecutor
+
+    oracle = worker.build_oracle(cfg)
+    plan = worker.build_sampler(cfg).plan(cfg, oracle)
+    oracle.close()
+    ex = ProcessExecutor(workers)
+    try:
+        ex.start(cfg)
+        list(ex.map(worker.run_task, cfg, plan.tasks[:workers]))  # warm: kernels loaded
+        pids = [w.proc.pid for w in ex._pool]
+        s0 = [_schedstat(p) for p in pids]
+        t0 = time.perf_counter()
+        list(ex.map(worker.run_task, cfg, plan.tasks))
+        wall = time.perf_counter() - t0
+        s1 = [_schedstat(p) for p in pids]
+    finally:
+        ex.close()
+    return (wall, sum(b[0] - a[0] for a, b in zip(s0, s1, strict=True)),
+            sum(b[1] - a[1] for a, b in zip(s0, s1, strict=True)))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--config", default="configs/three_balls.yaml")
@@ -147,6 +179,19 @@ def main() -> None:
                      f"{s1[1]['stages_s']['tasks'] / stats['stages_s']['tasks']:.2f}x | "
                      f"{stats['peak_rss_mb']:.0f} | {stats['peak_rss_worker_mb']:.0f} | "
                      f"{'yes' if same else 'NO'} |")
+    stage = {}
+    for n in (1, 2):
+        cfg, _ = _config(args.config, args.size, args.spp, ["executor.type=process"])
+        stage[n] = task_stage(cfg, n)
+        print(f"task stage, {n} worker(s): {stage[n][0]:.2f} s", flush=True)
+    lines += ["", "The task stage alone (all tasks on a started, warmed pool; per-worker "
+              "times from /proc/PID/schedstat; 'waiting' is time a worker was runnable but "
+              "the cores were held by other programs):", "",
+              "| workers | wall s | on-CPU s (sum) | waiting s (sum) | speed-up |",
+              "|---|---|---|---|---|"]
+    for n, (wall, on, wait) in stage.items():
+        lines.append(f"| {n} | {wall:.2f} | {on:.2f} | {wait:.2f} | "
+                     f"{stage[1][0] / wall:.2f}x |")
     probe1 = machine_probe()
     lines += ["", f"Machine probe (two CPU-bound Python processes against one, the speed-up "
               f"the machine offered): {probe0:.2f}x before, {probe1:.2f}x after; load average "
