@@ -6,6 +6,11 @@ only those the scene really has) and evaluates a batch: points ``(n, D)`` float6
 (it crosses process boundaries as config, never as a live object) and closed when done.
 
 Like pbrt-v4's sampler interface, the protocol is deliberately small.
+
+Optional extension (not part of :class:`Oracle`; samplers must work without it): an oracle
+with a thin-lens camera may expose a ``camera_info`` property returning a
+:class:`CameraInfo`. The kdpar sampler reads it for eq. 7 (F_dep) and for the lens part of
+the sheared reconstruction (§6.2); without it F_dep is 1 and only the time shear is done.
 """
 
 from __future__ import annotations
@@ -29,6 +34,26 @@ class OracleResult:
     rgb: np.ndarray
     depth: np.ndarray | None = None
     velocity: np.ndarray | None = None
+
+
+@dataclass(frozen=True)
+class CameraInfo:
+    """The thin-lens camera behind an oracle (optional extension, see the module docstring).
+
+    ``focal_length_px`` is C1 = H / (2 tan(fov/2)), the pinhole focal length in pixels (square
+    pixels, image centre at (W/2, H/2)); ``focus_distance`` is the distance of the in-focus
+    plane along the view direction; ``lens_radius`` is the aperture radius (0: pinhole), in
+    the units of depth. ``lens_mapping`` names how ``(lens_u, lens_v)`` map to the unit
+    disk: ``"concentric"`` is Shirley & Chiu (1997), ``a, b = 2u - 1, 2v - 1``, and the disk
+    point ``(du, dv)`` is the lens offset ``lens_radius (du right + dv up)`` (x right, y up
+    in camera space, while image y runs down). ``depth`` of :class:`OracleResult` is then the
+    ray distance from that lens point to the first hit.
+    """
+
+    focal_length_px: float
+    focus_distance: float
+    lens_radius: float = 0.0
+    lens_mapping: str = "concentric"
 
 
 @runtime_checkable

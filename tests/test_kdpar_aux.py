@@ -26,7 +26,7 @@ class AuxOracle:
     """A checker of equal contrast everywhere; the left half moves (motion) or is in focus
     (focus), the right half is static or far out of focus."""
 
-    camera_info = {"focal_length_px": 64.0, "focal_distance": 2.0, "lens_radius": 0.5}
+    camera_info = {"focal_length_px": 64.0, "focus_distance": 2.0, "lens_radius": 0.5}
 
     def __init__(self, params: AuxParams):
         self.params = params

@@ -82,7 +82,8 @@ def test_linear_integrated_exactly_when_leaves_lie_in_pixels():
     er = np.zeros((h, w))
     leaves = np.arange(len(lo))
     K.accumulate(lo, hi, leaves, value, np.zeros(len(lo)), np.zeros(d), np.ones(d), w, h, 0, 0,
-                 np.zeros((len(lo), 2)), np.zeros(len(lo)), -1, 0, rgb, wt, er)
+                 np.zeros((len(lo), 2)), np.zeros(len(lo)), -1, 0, -1, np.zeros((len(lo), 2)),
+                 np.zeros((len(lo), 2)), 0, rgb, wt, er)
     cx = (np.arange(w) + 0.5) / w
     cy = (np.arange(h) + 0.5) / h
     exact = 0.2 + 0.7 * cx[None, :] - 0.3 * cy[:, None] + 0.5 * 0.5

@@ -42,6 +42,10 @@ Auxiliary outputs (only when asked): depth = distance from the camera ray's orig
 lens point) to the first hit, ``inf`` for a miss; velocity = (dx/dt, dy/dt) of the first
 hit's pinhole projection in pixels and d(depth)/dt, per unit of the ``t`` dimension (the
 whole shutter), zero for static hits or when ``t`` is not a dimension.
+
+Camera (``camera_info``, the optional extension of :mod:`kdpar.oracle`): a
+:class:`~kdpar.oracle.CameraInfo` with C1 = H / (2 tan(fov/2)), ``focus_distance``, the
+aperture radius and ``"concentric"``.
 """
 
 from __future__ import annotations
@@ -56,7 +60,7 @@ from pydantic import Field
 from kdpar.config import Config, PluginParams
 from kdpar.dims import ALL_DIMENSIONS
 from kdpar.errors import UserError
-from kdpar.oracle import OracleResult
+from kdpar.oracle import CameraInfo, OracleResult
 from oracles.analytic import _kernels, meshgen
 from oracles.analytic.scene import FlatScene, Mesh, SceneModel, flatten, read_scene
 
@@ -147,6 +151,17 @@ class AnalyticOracle:
     @property
     def provides_aux(self) -> bool:
         return True
+
+    @property
+    def camera_info(self) -> CameraInfo:
+        """The thin lens of the scene's camera (optional extension of the oracle protocol):
+        C1 = H / (2 tan(fov/2)), the focus distance along ``forward``, the aperture radius
+        (0 when the scene has no lens dimensions) and the Shirley-Chiu concentric mapping."""
+        cam = self.flat.camera
+        lens = float(cam[14]) if "lens_u" in self._dims else 0.0
+        return CameraInfo(focal_length_px=0.5 * float(cam[19]) / float(cam[12]),
+                          focus_distance=float(cam[15]), lens_radius=lens,
+                          lens_mapping="concentric")
 
     def referenced_files(self) -> list[Path]:
         return referenced_paths(self.scene, self.scene_path)

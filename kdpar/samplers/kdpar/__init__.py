@@ -35,8 +35,12 @@ parameter                 default    meaning
 ``outlier_tau``           3.0        difference > tau x group variance ...
 ``outlier_floor``         20.0       ... and > floor x (neighbours' mean + eps0)
 ``final_split_extent``    1.0        nonimage_extent of the metric of the final split (§6)
-``sheared``               false      §6.2 spread leaves along their motion path
+``sheared``               false      §6.2 spread leaves along their motion path and (with
+                                     ``shear_lens``) their circle of confusion
 ``shear_steps``           16         time slices of a sheared leaf (at most)
+``shear_lens``            true       with ``sheared``: the lens part too (needs depth and
+                                     the oracle's ``camera_info``)
+``lens_shear_steps``      4          lens cells per axis of a sheared leaf (at most)
 ========================  =========  ===================================================
 
 Stages (pure functions): :mod:`.prepare` (section 4, in ``plan``), :mod:`.refine` (section
@@ -57,7 +61,7 @@ from kdpar.registry import Plugin
 from kdpar.samplers.base import Plan, Task, TaskResult
 from kdpar.samplers.kdpar import _kernels as K
 from kdpar.samplers.kdpar.params import KdparParams
-from kdpar.samplers.kdpar.prepare import Prepared, prepare
+from kdpar.samplers.kdpar.prepare import Prepared, camera_of, prepare
 from kdpar.samplers.kdpar.reconstruct import reconstruct
 from kdpar.samplers.kdpar.refine import refine
 
@@ -127,8 +131,10 @@ class KdparSampler:
         tdim = dims.index("t") if "t" in dims else -1
         ref = refine(config, task, oracle)
         t1 = time.perf_counter()
+        ldim = dims.index("lens_u") if "lens_u" in dims else -1
         window, channels, st = reconstruct(config, ref.tree, np.asarray(task.data["lo"]),
-                                           np.asarray(task.data["hi"]), tdim)
+                                           np.asarray(task.data["hi"]), tdim, ldim,
+                                           camera_of(oracle))
         t2 = time.perf_counter()
         channels["subspace"] = np.where(channels["weight"] > 0, float(task.id), -np.inf)
         real = int(len(task.data["points"]) + ref.evaluations)

@@ -13,7 +13,7 @@ constants below index its packed arrays. Kernels (each compiled once, ``cache=Tr
   the anisotropic vectors of new leaves, push them on the heap;
 * :func:`fill_band`      location-only fake samples in the border band (§5.4);
 * :func:`final_split`    split every inner leaf to one sample (§6);
-* :func:`accumulate`     eq. 10 (optionally sheared along motion, §6.2).
+* :func:`accumulate`     eq. 10 (optionally sheared along motion and lens, §6.2).
 """
 
 from __future__ import annotations
@@ -515,13 +515,35 @@ def final_split(lo, hi, aniso, nin, nfl, slots, pts, cnt, scale):
 
 
 @njit(cache=True)
+def concentric_disk(u, v):
+    """Shirley & Chiu (1997) concentric map of the unit square onto the unit disk (the
+    ``"concentric"`` lens mapping of :class:`kdpar.oracle.CameraInfo`)."""
+    a = 2.0 * u - 1.0
+    b = 2.0 * v - 1.0
+    if a == 0.0 and b == 0.0:
+        return 0.0, 0.0
+    if abs(a) > abs(b):
+        r = a
+        phi = 0.25 * math.pi * (b / a)
+    else:
+        r = b
+        phi = 0.5 * math.pi - 0.25 * math.pi * (a / b)
+    return r * math.cos(phi), r * math.sin(phi)
+
+
+@njit(cache=True)
 def accumulate(lo, hi, leaves, value, err, box_lo, box_hi, width, height, y0, x0, vel, ts,
-               tdim, shear_steps, out_rgb, out_w, out_err):
+               tdim, shear_steps, ldim, lens_k, lens_s, lens_steps, out_rgb, out_w, out_err):
     """eq. 10: every leaf adds value x (its unit-cube volume inside each pixel column) x W H.
 
-    With ``shear_steps > 0`` and a time dimension, a leaf is cut into slices along t and each
-    slice is moved by ``velocity * (t - t_sample)`` pixels (§6.2): the leaf's value is spread
-    along its motion path instead of over its axis-aligned footprint.
+    §6.2 (after Lehtinen et al. 2011), both optional: with ``shear_steps > 0`` and a time
+    dimension ``tdim``, a leaf is cut into slices along t and each slice is moved by
+    ``vel * (t - t_sample)`` pixels (its motion path); with ``lens_steps > 0`` and lens
+    dimensions ``ldim, ldim + 1``, it is cut into cells along (lens_u, lens_v) and each cell
+    is moved by ``lens_k * (disk(u', v') - lens_s)`` pixels, ``disk`` the concentric map,
+    ``u', v'`` the cell centre, ``lens_s`` the sample's own disk point and ``lens_k`` the
+    leaf's circle-of-confusion coefficients (x, y) in pixels (its circle of confusion). The
+    pieces' volumes sum to the leaf's: the leaf keeps its total weight.
     """
     h, w = out_w.shape
     d = lo.shape[1]
@@ -551,32 +573,61 @@ def accumulate(lo, hi, leaves, value, err, box_lo, box_hi, width, height, y0, x0
             sy = vel[q, 1] / height
             moved = (abs(vel[q, 0]) + abs(vel[q, 1])) * (t1 - t0)
             nsl = min(shear_steps, 1 + int(2.0 * moved))
+        nlu = 1
+        nlv = 1
+        u0 = 0.0
+        u1 = 0.0
+        v0 = 0.0
+        v1 = 0.0
+        if lens_steps > 0 and ldim >= 0:
+            u0 = max(lo[node, ldim], box_lo[ldim])
+            u1 = min(hi[node, ldim], box_hi[ldim])
+            v0 = max(lo[node, ldim + 1], box_lo[ldim + 1])
+            v1 = min(hi[node, ldim + 1], box_hi[ldim + 1])
+            # the concentric map moves a disk point by at most ~pi per unit of u or v
+            kk = abs(lens_k[q, 0]) + abs(lens_k[q, 1])
+            nlu = min(lens_steps, 1 + int(2.0 * math.pi * kk * (u1 - u0)))
+            nlv = min(lens_steps, 1 + int(2.0 * math.pi * kk * (v1 - v0)))
+        frac = rest / (nsl * nlu * nlv)
         for k in range(nsl):
-            dx = 0.0
-            dy = 0.0
+            tx = 0.0
+            ty = 0.0
             if shear_steps > 0 and tdim >= 0:
                 tm = t0 + (k + 0.5) * (t1 - t0) / nsl
-                dx = sx * (tm - ts[q])
-                dy = sy * (tm - ts[q])
-            frac = rest / nsl
-            cx0 = ax + dx
-            cx1 = bx + dx
-            cy0 = ay + dy
-            cy1 = by + dy
-            i0 = max(int(math.floor(cx0 * width)), x0)
-            i1 = min(int(math.ceil(cx1 * width)), x0 + w)
-            j0 = max(int(math.floor(cy0 * height)), y0)
-            j1 = min(int(math.ceil(cy1 * height)), y0 + h)
-            for jj in range(j0, j1):
-                oy = min(cy1, (jj + 1) / height) - max(cy0, jj / height)
-                if oy <= 0.0:
-                    continue
-                for ii in range(i0, i1):
-                    ox = min(cx1, (ii + 1) / width) - max(cx0, ii / width)
-                    if ox <= 0.0:
-                        continue
-                    wgt = ox * oy * frac * wh
-                    out_w[jj - y0, ii - x0] += wgt
-                    for c in range(3):
-                        out_rgb[jj - y0, ii - x0, c] += value[q, c] * wgt
-                    out_err[jj - y0, ii - x0] += err[q] * ox * oy * frac   # err: per volume
+                tx = sx * (tm - ts[q])
+                ty = sy * (tm - ts[q])
+            for ku in range(nlu):
+                for kv in range(nlv):
+                    dx = tx
+                    dy = ty
+                    if lens_steps > 0 and ldim >= 0:
+                        du, dv = concentric_disk(u0 + (ku + 0.5) * (u1 - u0) / nlu,
+                                                 v0 + (kv + 0.5) * (v1 - v0) / nlv)
+                        dx += lens_k[q, 0] * (du - lens_s[q, 0]) / width
+                        dy += lens_k[q, 1] * (dv - lens_s[q, 1]) / height
+                    _add_box(ax + dx, bx + dx, ay + dy, by + dy, value[q], err[q], frac,
+                             width, height, wh, y0, x0, h, w, out_rgb, out_w, out_err)
+
+
+@njit(cache=True)
+def _add_box(cx0, cx1, cy0, cy1, val, err, frac, width, height, wh, y0, x0, h, w, out_rgb,
+             out_w, out_err):
+    """Add one (moved) piece of a leaf, of non-image volume ``frac``, to the pixels it
+    overlaps (eq. 10)."""
+    i0 = max(int(math.floor(cx0 * width)), x0)
+    i1 = min(int(math.ceil(cx1 * width)), x0 + w)
+    j0 = max(int(math.floor(cy0 * height)), y0)
+    j1 = min(int(math.ceil(cy1 * height)), y0 + h)
+    for jj in range(j0, j1):
+        oy = min(cy1, (jj + 1) / height) - max(cy0, jj / height)
+        if oy <= 0.0:
+            continue
+        for ii in range(i0, i1):
+            ox = min(cx1, (ii + 1) / width) - max(cx0, ii / width)
+            if ox <= 0.0:
+                continue
+            wgt = ox * oy * frac * wh
+            out_w[jj - y0, ii - x0] += wgt
+            for c in range(3):
+                out_rgb[jj - y0, ii - x0, c] += val[c] * wgt
+            out_err[jj - y0, ii - x0] += err * ox * oy * frac   # err: per volume

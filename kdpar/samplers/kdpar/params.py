@@ -55,6 +55,8 @@ class KdparParams(PluginParams):
                                       description="nonimage_extent of the final split")
     sheared: bool = False
     shear_steps: int = Field(default=16, ge=1, le=256)
+    shear_lens: bool = True
+    lens_shear_steps: int = Field(default=4, ge=1, le=32)
 
     @model_validator(mode="after")
     def _check(self) -> KdparParams:
@@ -102,7 +104,7 @@ def kernel_params(p: KdparParams, capacity: int, width: int, height: int,
     prm[K.P_FSTR] = p.f_strength
     lens = float(camera.get("lens_radius", 0.0)) if camera else 0.0
     prm[K.P_C1] = float(camera.get("focal_length_px", 1.0)) if camera else 1.0
-    prm[K.P_FOCAL] = float(camera.get("focal_distance", 1.0)) if camera else 1.0
+    prm[K.P_FOCAL] = float(camera.get("focus_distance", 1.0)) if camera else 1.0
     prm[K.P_LENS] = lens
     prm[K.P_COCMIN] = p.coc_min
     prm[K.P_FDEP] = 1.0 if (p.f_dep and have_aux and lens > 0.0) else 0.0

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field, is_dataclass
 
 import numpy as np
 
@@ -25,25 +25,28 @@ from kdpar.samplers.kdpar.params import KdparParams, kernel_params
 from kdpar.samplers.kdpar.poisson import log_poisson_radius
 from kdpar.samplers.kdpar.tree import Tree
 
+LENS_MAPPINGS = ("concentric",)
+
 
 def camera_of(oracle: Oracle) -> dict | None:
-    """The oracle's thin-lens description for eq. 7, if it offers one.
+    """The oracle's thin lens (the optional ``camera_info`` extension of :mod:`kdpar.oracle`).
 
-    An oracle may expose ``camera_info`` (a dict or a method returning one) with
-    ``focal_length_px`` (C1 = H / (2 tan(fov/2))), ``focal_distance`` and ``lens_radius``.
+    ``camera_info`` may be a :class:`~kdpar.oracle.CameraInfo` or a dict with its fields
+    (``focal_length_px``, ``focus_distance``, ``lens_radius``, ``lens_mapping``). Returns a
+    dict, or ``None`` when the oracle has none (then F_dep is 1 and there is no lens shear).
     """
     info = getattr(oracle, "camera_info", None)
-    if callable(info):
-        info = info()
-    if info:
-        return dict(info)
-    cam = getattr(getattr(oracle, "flat", None), "camera", None)
-    if cam is not None and len(cam) >= 20:
-        # the analytic tracer's packed camera (oracles/analytic/_kernels.py): tan(fov/2) at
-        # 12, aperture radius at 14, focus distance at 15, image height at 19
-        return {"focal_length_px": 0.5 * float(cam[19]) / float(cam[12]),
-                "lens_radius": float(cam[14]), "focal_distance": float(cam[15])}
-    return None
+    if info is None:
+        return None
+    if is_dataclass(info):
+        info = asdict(info)
+    info = dict(info)
+    missing = {"focal_length_px", "focus_distance"} - set(info)
+    if missing:
+        raise ValueError(f"camera_info lacks {sorted(missing)}")
+    info.setdefault("lens_radius", 0.0)
+    info.setdefault("lens_mapping", "concentric")
+    return info
 
 
 def evaluate(oracle: Oracle, pts: np.ndarray, want_aux: bool, strict: bool,

@@ -16,8 +16,10 @@
    the mean of its neighbours when that leaf is an outlier too.
 3. eq. 10: each leaf adds value x (unit-cube volume inside each pixel's column) x W H; the
    weight channel gets the same coverage, so each pixel's weights sum to 1 over all
-   subspaces. Optionally (``sheared``, with velocity, §6.2) a leaf is spread along its motion
-   path over its time extent.
+   subspaces. Optionally (``sheared``, §6.2 after Lehtinen et al.) a leaf is spread along
+   its motion path over its time extent (with velocity) and over the pixels where its
+   scene point appears for the lens positions it spans, its circle of confusion (with
+   depth and the oracle's ``camera_info``, ``shear_lens``).
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ from scipy.spatial import cKDTree
 from kdpar.config import Config
 from kdpar.samplers.kdpar import _kernels as K
 from kdpar.samplers.kdpar.params import KdparParams
+from kdpar.samplers.kdpar.prepare import LENS_MAPPINGS
 from kdpar.samplers.kdpar.tree import Tree
 
 
@@ -83,9 +86,52 @@ def pixel_window(lo: np.ndarray, hi: np.ndarray, width: int, height: int,
     return y0, max(y1, y0 + 1), x0, max(x1, x0 + 1)
 
 
+def concentric_disk(u: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Shirley & Chiu (1997) concentric map, vectorised (the same as the kernel's)."""
+    a = 2.0 * np.asarray(u, np.float64) - 1.0
+    b = 2.0 * np.asarray(v, np.float64) - 1.0
+    horiz = np.abs(a) > np.abs(b)
+    r = np.where(horiz, a, b)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        phi = np.where(horiz, 0.25 * np.pi * (b / a), 0.5 * np.pi - 0.25 * np.pi * (a / b))
+    zero = (a == 0.0) & (b == 0.0)
+    phi = np.where(zero, 0.0, phi)
+    r = np.where(zero, 0.0, r)
+    return r * np.cos(phi), r * np.sin(phi)
+
+
+def coc_shear(pts: np.ndarray, depth: np.ndarray, ldim: int, camera: dict, width: int,
+              height: int) -> tuple[np.ndarray, np.ndarray]:
+    """§6.2 lens shear of each sample: ``(k (n, 2), disk (n, 2))``.
+
+    The scene point a sample hit at lens disk point ``disk`` appears, for lens disk point
+    ``disk'``, moved by ``k * (disk' - disk)`` pixels, with (thin lens, pinhole projection
+    through the in-focus point) ``k = C1 R (1/focus - 1/Z) * (1, -1)`` (image y runs down,
+    lens v up), Z the hit's distance along the view direction. ``depth`` is the ray
+    distance from the lens point (:class:`kdpar.oracle.CameraInfo`), so
+    ``Z = depth * focus / |P_focus - L|``. A miss (``inf``) has 1/Z = 0; NaN depth: k = 0.
+    """
+    c1 = float(camera["focal_length_px"])
+    f = float(camera["focus_distance"])
+    r = float(camera["lens_radius"])
+    du, dv = concentric_disk(pts[:, ldim], pts[:, ldim + 1])
+    sx = (2.0 * pts[:, 0] - 1.0) * width / (2.0 * c1)      # pinhole image plane, z = 1
+    sy = (1.0 - 2.0 * pts[:, 1]) * height / (2.0 * c1)
+    ray = np.sqrt((f * sx - r * du) ** 2 + (f * sy - r * dv) ** 2 + f * f)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv_z = np.where(np.isinf(depth), 0.0, ray / (f * depth))
+    k = c1 * r * (1.0 / f - inv_z)
+    k = np.where(np.isfinite(k), k, 0.0)
+    return np.stack([k, -k], axis=1), np.stack([du, dv], axis=1)
+
+
 def reconstruct(config: Config, tree: Tree, lo: np.ndarray, hi: np.ndarray,
-                tdim: int) -> tuple[tuple[int, int, int, int], dict[str, np.ndarray], dict]:
-    """Run section 6 on a refined subspace; returns the window, channels and stats."""
+                tdim: int, ldim: int = -1, camera: dict | None = None
+                ) -> tuple[tuple[int, int, int, int], dict[str, np.ndarray], dict]:
+    """Run section 6 on a refined subspace; returns the window, channels and stats.
+
+    ``tdim`` / ``ldim`` are the indices of ``t`` / ``lens_u`` (-1: absent), ``camera`` the
+    oracle's ``camera_info`` as a dict (:func:`.prepare.camera_of`) or ``None``."""
     p: KdparParams = config.sampler
     w, h = config.image.width, config.image.height
     inner = tree.leaves(band=False)
@@ -125,17 +171,30 @@ def reconstruct(config: Config, tree: Tree, lo: np.ndarray, hi: np.ndarray,
     shear = p.sheared and tdim >= 0 and np.isfinite(tree.aux[rep, 1]).all()
     vel = tree.aux[rep, 1:3].copy() if shear else np.zeros((len(rep), 2))
     ts = tree.pts[rep, tdim].copy() if shear else np.zeros(len(rep))
-    pad = (0, 0)
+    lens_shear = (p.sheared and p.shear_lens and ldim >= 0 and camera is not None
+                  and camera.get("lens_mapping") in LENS_MAPPINGS
+                  and float(camera.get("lens_radius", 0.0)) > 0.0
+                  and not np.isnan(tree.aux[rep, 0]).all())
+    if lens_shear:
+        lens_k, lens_s = coc_shear(tree.pts[rep], tree.aux[rep, 0], ldim, camera, w, h)
+    else:
+        lens_k, lens_s = np.zeros((len(rep), 2)), np.zeros((len(rep), 2))
+    reach = np.zeros((len(rep), 2))
     if shear:
-        tl = tree.hi[leaves, tdim] - tree.lo[leaves, tdim]
-        pad = (int(math.ceil(float(np.max(np.abs(vel[:, 0]) * tl, initial=0.0)))) + 1,
-               int(math.ceil(float(np.max(np.abs(vel[:, 1]) * tl, initial=0.0)))) + 1)
+        reach += np.abs(vel) * (tree.hi[leaves, tdim] - tree.lo[leaves, tdim])[:, None]
+    if lens_shear:
+        reach += 2.0 * np.abs(lens_k)                # |disk(u', v') - disk(u, v)| <= 2
+    pad = (0, 0)
+    if shear or lens_shear:
+        pad = (int(math.ceil(float(np.max(reach[:, 0], initial=0.0)))) + 1,
+               int(math.ceil(float(np.max(reach[:, 1], initial=0.0)))) + 1)
     y0, y1, x0, x1 = pixel_window(lo, hi, w, h, pad)
     rgb = np.zeros((y1 - y0, x1 - x0, 3))
     weight = np.zeros((y1 - y0, x1 - x0))
     err = np.zeros((y1 - y0, x1 - x0))
     K.accumulate(tree.lo, tree.hi, leaves, value, tree.nfl[leaves, K.ERR], lo, hi, w, h, y0,
-                 x0, vel, ts, tdim, p.shear_steps if shear else 0, rgb, weight, err)
+                 x0, vel, ts, tdim, p.shear_steps if shear else 0, ldim if lens_shear else -1,
+                 lens_k, lens_s, p.lens_shear_steps if lens_shear else 0, rgb, weight, err)
     sp = tree.pts[rep]
     col = np.clip((sp[:, 0] * w).astype(np.int64), x0, x1 - 1) - x0
     row = np.clip((sp[:, 1] * h).astype(np.int64), y0, y1 - 1) - y0
