@@ -174,3 +174,22 @@ def test_external_cluster_survives_a_lost_worker(tmp_path):
         buf, _, _ = render_to(cfg, out)
     assert (tmp_path / "killed").exists()
     assert_bit_identical(buf, ref_buf)
+
+
+@pytest.mark.slow
+def test_local_cluster_interrupt_keeps_checkpoint_then_resume_bit_identical(tmp_path):
+    ref_buf, _, _ = render_to(make_config(tmp_path / "s"), tmp_path / "s")
+    out = tmp_path / "d"
+    ck = out / "checkpoint"
+
+    def stop(done, total, tasks_done, tasks):
+        if tasks_done >= 2:
+            raise KeyboardInterrupt
+
+    cfg = make_config(out, executor={"type": "dask", "workers": 2})
+    with pytest.raises(KeyboardInterrupt):
+        render_to(cfg, out, checkpoint=ck, progress=stop)
+    assert len(list(ck.glob("task_*.json"))) >= 2
+    buf, _, stats = render_to(cfg, out, checkpoint=ck, resume=True)
+    assert stats["resumed_tasks"] >= 2
+    assert_bit_identical(buf, ref_buf)
