@@ -9,6 +9,8 @@
 Writes the tables between the ``results`` markers of ``docs/sampler.md``.
 
     .venv/bin/python benchmarks/quality.py [--seeds 2] [--no-scenes] [--scene-size 96]
+    .venv/bin/python benchmarks/quality.py --integrands edge --spps 1,4 \
+        [--set sampler.extent_cap=2]        # a few rows, printed only (docs untouched)
 """
 
 from __future__ import annotations
@@ -49,19 +51,21 @@ def run(path: Path, sets: list, seed: int) -> tuple[float, dict]:
     return r.stats["metrics"]["relmse"], r.stats
 
 
-def functions(seeds: int) -> tuple[list[str], dict]:
+def functions(seeds: int, integrands: list[str] = INTEGRANDS, spps: list[int] = SPPS,
+              kdpar_sets: list | None = None) -> tuple[list[str], dict]:
     lines = ["### Closed-form integrands (64 x 64, relMSE x 1e3 against the exact image, "
              f"mean of {seeds} seeds; ratio = kdpar / Sobol)", "",
              "| integrand | spp | random | sobol | kdpar | kdpar/sobol |",
              "|---|---|---|---|---|---|"]
     summary = {}
-    for name in INTEGRANDS:
+    for name in integrands:
         path = ROOT / "configs" / "functions" / f"{name}.yaml"
-        for spp in SPPS:
+        for spp in spps:
             vals = {}
             for s in ("random", "sobol", "kdpar"):
+                extra = list(kdpar_sets or []) if s == "kdpar" else []
                 vals[s] = float(np.mean([run(path, [("sampler.type", s),
-                                                    ("samples.spp", spp)], k)[0]
+                                                    ("samples.spp", spp), *extra], k)[0]
                                          for k in range(seeds)]))
             ratio = vals["kdpar"] / vals["sobol"]
             summary[(name, spp)] = ratio
@@ -156,10 +160,24 @@ def main() -> None:
     ap.add_argument("--no-functions", action="store_true")
     ap.add_argument("--scene-size", type=int, default=96)
     ap.add_argument("--ref-mult", type=int, default=32)
+    ap.add_argument("--integrands", help="comma-separated subset of the closed-form "
+                    "integrands: only their main table rows, printed, docs not written")
+    ap.add_argument("--spps", help="comma-separated spp (with --integrands)")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="override for kdpar only (with --integrands), e.g. "
+                    "sampler.extent_cap=2")
     args = ap.parse_args()
     logging.disable(logging.WARNING)
     t0 = time.perf_counter()
     lines: list[str] = []
+    if args.integrands:
+        import yaml
+
+        sets = [(k, yaml.safe_load(v)) for k, v in (a.split("=", 1) for a in args.set)]
+        spps = [int(v) for v in args.spps.split(",")] if args.spps else SPPS
+        functions(args.seeds, args.integrands.split(","), spps, sets)
+        print(f"({time.perf_counter() - t0:.0f} s)")
+        return
     if not args.no_functions:
         f_lines, _ = functions(args.seeds)
         lines += f_lines + ablations(args.seeds) + spike_cost(args.seeds)

@@ -32,6 +32,7 @@ class KdparParams(PluginParams):
     # error (eq. 5-8)
     eps0: float = Field(default=0.02, gt=0.0)
     alpha_blend: bool = True
+    alpha_blend_prepare: bool = True
     alpha_mode: Literal["linear", "log"] = "linear"
     feature_size: float = Field(default=1.0, gt=0.0,
                                 description="in mean leaf volumes, U_Omega / spp pixel columns")

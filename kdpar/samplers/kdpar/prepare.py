@@ -94,6 +94,8 @@ def prepare(config: Config, oracle: Oracle) -> Prepared:
     tdim = dims.index("t") if "t" in dims else -1
     prm = kernel_params(p, cap, w, h, camera_of(oracle), tdim, want_aux,
                         config.samples.spp)
+    if not p.alpha_blend_prepare:
+        prm[K.P_BLEND] = 0.0                      # eq. 6 with alpha = 1 in the global tree
     scale = metric_scale(dims, w, h, p.nonimage_extent)
     rng = seeding.stream(config.seed, seeding.PREPARE)
     tree = Tree(np.zeros(d), np.ones(d), cap, scale, prm, n_samples=n_i + 16,
