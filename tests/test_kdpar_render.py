@@ -165,3 +165,14 @@ def test_error_below_sobol(root, name):
     sob = [render(load_config(root / ROOT / f"{name}.yaml", seed=s)).stats["metrics"]["relmse"]
            for s in (0, 1)]
     assert np.mean(k) < np.mean(sob)
+
+
+def test_no_alpha_blend_in_prepare_lowers_blur_error(root):
+    # eq. 6 in the global tree: its leaves are far above feature_size, so alpha_f ~ 0 and
+    # the ideal value stays the root's; without the blend eq. 9 follows the leaves' own
+    # variation (measured 6 seeds at 4 spp: moving_edge 15.1e-3 -> 5.4e-3, docs/sampler.md)
+    def err(*sets):
+        return np.mean([render(cfg(root, "moving_edge", *sets, seed=s)).stats["metrics"][
+            "relmse"] for s in (0, 1)])
+
+    assert err(("sampler.alpha_blend_prepare", False)) < 0.6 * err()
