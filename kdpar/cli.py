@@ -225,13 +225,17 @@ def check(configs: tuple[str, ...], update: bool, as_json: bool, out: str | None
                 click.echo(f"      rendered: {r.rendered}  reference: {r.reference}")
     status = exit_status(results)
     if status:
-        sys.exit(status)  # click.exceptions.Exit would be swallowed by main()
+        sys.exit(status)
 
 
 def main(argv: list[str] | None = None) -> None:
     """Entry point: runs the click group and maps errors to exit codes."""
     try:
-        cli.main(args=argv, prog_name="kdpar", standalone_mode=False)
+        # with standalone_mode=False click returns the code of ctx.exit(code) instead of
+        # raising it
+        status = cli.main(args=argv, prog_name="kdpar", standalone_mode=False)
+        if isinstance(status, int) and status != 0:
+            sys.exit(status)
     except click.exceptions.Abort:
         click.echo("kdpar: interrupted", err=True)
         sys.exit(130)
