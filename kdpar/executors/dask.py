@@ -113,13 +113,16 @@ class DaskExecutor:
     def map(self, fn: TaskFn, config: Config, tasks: Sequence[Task]) -> Iterator[TaskResult]:
         if not tasks:
             return
+        from concurrent.futures import CancelledError
+
         from distributed import as_completed
         from distributed.scheduler import KilledWorker
 
         from kdpar.executors.bundle import make_bundle
 
         client = self._connect()
-        [bundle] = client.scatter([make_bundle(config)], broadcast=True, hash=False)
+        payload_bundle = make_bundle(config)
+        [bundle] = client.scatter([payload_bundle], broadcast=True, hash=False)
         plugins = os.environ.get(PLUGINS_ENV, "")
         budget = faults.RetryBudget(self.retries)
         by_id = {t.id: t for t in tasks}
@@ -128,6 +131,12 @@ class DaskExecutor:
         def submit(task: Task, attempt: int) -> Any:
             return client.submit(run_remote, fn, bundle, task, plugins, pure=False,
                                  key=f"kdpar-{run}-task{task.id}-try{attempt}")
+
+        def retry(task_id: int, reason: str) -> None:
+            budget.failed(task_id, reason)
+            again = submit(by_id[task_id], budget.failures[task_id])
+            futures[again] = task_id
+            pending.add(again)
 
         futures = {submit(t, 0): t.id for t in largest_first(tasks)}
         pending = as_completed(list(futures))
@@ -139,14 +148,18 @@ class DaskExecutor:
                 except KilledWorker as exc:
                     raise faults.TaskFailed(task_id, self.retries + 1,
                                             f"its workers died ({exc})") from None
+                except CancelledError as exc:
+                    # a scheduler that loses a worker mid-task may forget the task's key
+                    # ("already forgotten"): the task is pure, so it runs again, with the
+                    # bundle scattered anew in case it went with the worker
+                    [bundle] = client.scatter([payload_bundle], broadcast=True, hash=False)
+                    retry(task_id, f"cancelled by the scheduler ({exc})")
+                    continue
                 self.worker_peak_rss_mb[pid] = max(rss, self.worker_peak_rss_mb.get(pid, 0))
                 if kind == "done":
                     yield payload
                     continue
-                budget.failed(task_id, payload.describe())
-                again = submit(by_id[task_id], budget.failures[task_id])
-                futures[again] = task_id
-                pending.add(again)
+                retry(task_id, payload.describe())
         finally:
             self.retried += budget.total
             for fut in list(futures):
