@@ -260,10 +260,8 @@ def update_reference(target: CheckTarget) -> str:
     """(Re)create ``target``'s reference; returns how it was made."""
     from kdpar.io.atomic import write_text
     from kdpar.io.exr import write_exr
-    from kdpar.oracle import ExactOracle
-    from kdpar.reference import reference_config
+    from kdpar.reference import exact_image_of, reference_config
     from kdpar.render import render
-    from kdpar.worker import build_oracle
 
     cfg, reg = target.config, target.regression
     out = reg.reference
@@ -277,12 +275,7 @@ def update_reference(target: CheckTarget) -> str:
         else:
             write_exr(out, image, metadata={**meta, "kdpar:reference": how})
         return how
-    oracle = build_oracle(cfg)
-    try:
-        exact = oracle.exact_image(cfg.image.width, cfg.image.height) \
-            if isinstance(oracle, ExactOracle) else None
-    finally:
-        oracle.close()
+    exact = exact_image_of(cfg)
     if exact is not None:
         how = "closed form (exact image)"
         write_exr(out, exact, metadata={**meta, "kdpar:reference": how})

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
+
 from kdpar.config import Config, config_hash
 from kdpar.io.exr import write_exr
 from kdpar.oracle import ExactOracle
@@ -20,14 +22,20 @@ def reference_config(config: Config, spp: int, sampler: str) -> Config:
                           samples=config.samples.model_copy(update={"spp": spp}))
 
 
-def make_reference(config: Config, spp: int, sampler: str, out: Path) -> str:
-    """Write the reference EXR of ``config`` to ``out``; returns how it was made."""
+def exact_image_of(config: Config) -> np.ndarray | None:
+    """The exact image of ``config`` when its oracle is closed-form, else ``None``."""
     oracle = build_oracle(config)
     try:
-        exact = oracle.exact_image(config.image.width, config.image.height) \
-            if isinstance(oracle, ExactOracle) else None
+        if isinstance(oracle, ExactOracle):
+            return oracle.exact_image(config.image.width, config.image.height)
+        return None
     finally:
         oracle.close()
+
+
+def make_reference(config: Config, spp: int, sampler: str, out: Path) -> str:
+    """Write the reference EXR of ``config`` to ``out``; returns how it was made."""
+    exact = exact_image_of(config)
     meta = {"kdpar:config_hash": config_hash(config), "kdpar:seed": str(config.seed)}
     if exact is not None:
         write_exr(out, exact, metadata={**meta, "kdpar:reference": "exact"})

@@ -2,9 +2,6 @@
 
 from __future__ import annotations
 
-import contextlib
-import io
-import logging
 import shutil
 from collections.abc import Callable
 from pathlib import Path
@@ -12,8 +9,7 @@ from typing import Any
 
 import yaml
 
-from kdpar.cli import main
-from kdpar.log import logger
+from tests.cli_util import run_cli
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -60,17 +56,4 @@ def copy_config(name: str, dest: Path, *, copy_reference: bool = True,
 
 def run_main(*args: str) -> tuple[int, str, str]:
     """``kdpar ARGS...`` through :func:`kdpar.cli.main`: (exit status, stdout, stderr)."""
-    out, err = io.StringIO(), io.StringIO()
-    handlers = list(logger.handlers)
-    code = None
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        try:
-            main(list(args))
-        except SystemExit as exc:
-            code = exc.code if isinstance(exc.code, int) else 1
-        finally:
-            for h in list(logger.handlers):
-                if h not in handlers:
-                    logger.removeHandler(h)
-            logger.setLevel(logging.WARNING)
-    return code, out.getvalue(), err.getvalue()
+    return run_cli(*args)

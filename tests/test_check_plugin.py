@@ -68,7 +68,9 @@ def test_collector_item_reports_metric_bound_and_images(tmp_path):
     moved = [ln for ln in out.splitlines() if ln.startswith("FAIL  ") and "moved" in ln]
     assert len(moved) == 1 and "relmse" in moved[0] and "> max 0.0006" in moved[0]
     assert "the reference was made for another scene" in moved[0]
-    rendered = [ln.split("rendered:")[1].strip() for ln in out.splitlines()
+    # the failure section (with CI set, pytest repeats whole messages in the summary)
+    report = out.split("short test summary")[0]
+    rendered = [ln.split("rendered:")[1].strip() for ln in report.splitlines()
                 if ln.strip().startswith("rendered:")]
     assert len(rendered) == 1
     assert Path(rendered[0]).is_file() and Path(rendered[0]).is_relative_to(tmp_path / "bt")

@@ -15,6 +15,7 @@ import pytest
 from kdpar import registry
 from kdpar.config import PluginParams
 from kdpar.config.load import validate_config
+from kdpar.lens import concentric_disk_array as concentric_disk
 from kdpar.metrics import relmse
 from kdpar.oracle import CameraInfo, OracleResult
 from kdpar.registry import Plugin
@@ -22,7 +23,7 @@ from kdpar.render import render
 from kdpar.samplers.kdpar import _kernels as K
 from kdpar.samplers.kdpar.params import kernel_params
 from kdpar.samplers.kdpar.prepare import camera_of
-from kdpar.samplers.kdpar.reconstruct import coc_shear, concentric_disk
+from kdpar.samplers.kdpar.reconstruct import coc_shear
 from oracles.analytic.oracle import AnalyticOracle, AnalyticParams
 
 W = H = 48

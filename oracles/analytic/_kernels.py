@@ -17,6 +17,8 @@ import math
 import numpy as np
 from numba import njit
 
+from kdpar.lens import concentric_disk
+
 # -- flat array layouts (columns) ---------------------------------------------------------
 # Few arrays on purpose: every array argument of a jitted call costs a few ns per call, and
 # the hit routines are called once per ray.
@@ -40,22 +42,6 @@ TRIANGLE = MESH
 PRIM_COLUMNS = 17
 INF = np.inf
 STACK_SIZE = 96
-
-
-@njit(cache=True)
-def concentric_disk(u: float, v: float) -> tuple[float, float]:
-    """Shirley & Chiu (1997) concentric map of the unit square onto the unit disk."""
-    a = 2.0 * u - 1.0
-    b = 2.0 * v - 1.0
-    if a == 0.0 and b == 0.0:
-        return 0.0, 0.0
-    if abs(a) > abs(b):
-        r = a
-        phi = 0.25 * math.pi * (b / a)
-    else:
-        r = b
-        phi = 0.5 * math.pi - 0.25 * math.pi * (a / b)
-    return r * math.cos(phi), r * math.sin(phi)
 
 
 @njit(cache=True)

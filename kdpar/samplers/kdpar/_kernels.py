@@ -23,6 +23,7 @@ import math
 import numpy as np
 from numba import njit
 
+from kdpar.lens import concentric_disk
 from kdpar.samplers.kdpar.error import alpha_f, f_dep, f_mot, f_x, ideal_value
 from kdpar.samplers.kdpar.poisson import log_poisson_radius
 
@@ -512,23 +513,6 @@ def final_split(lo, hi, aniso, nin, nfl, slots, pts, cnt, scale):
             if nin[ch, NSAMP] > 1:
                 stack[top] = ch
                 top += 1
-
-
-@njit(cache=True)
-def concentric_disk(u, v):
-    """Shirley & Chiu (1997) concentric map of the unit square onto the unit disk (the
-    ``"concentric"`` lens mapping of :class:`kdpar.oracle.CameraInfo`)."""
-    a = 2.0 * u - 1.0
-    b = 2.0 * v - 1.0
-    if a == 0.0 and b == 0.0:
-        return 0.0, 0.0
-    if abs(a) > abs(b):
-        r = a
-        phi = 0.25 * math.pi * (b / a)
-    else:
-        r = b
-        phi = 0.5 * math.pi - 0.25 * math.pi * (a / b)
-    return r * math.cos(phi), r * math.sin(phi)
 
 
 @njit(cache=True)

@@ -30,6 +30,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from kdpar.config import Config
+from kdpar.lens import concentric_disk_array
 from kdpar.samplers.kdpar import _kernels as K
 from kdpar.samplers.kdpar.params import KdparParams
 from kdpar.samplers.kdpar.prepare import LENS_MAPPINGS
@@ -86,20 +87,6 @@ def pixel_window(lo: np.ndarray, hi: np.ndarray, width: int, height: int,
     return y0, max(y1, y0 + 1), x0, max(x1, x0 + 1)
 
 
-def concentric_disk(u: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Shirley & Chiu (1997) concentric map, vectorised (the same as the kernel's)."""
-    a = 2.0 * np.asarray(u, np.float64) - 1.0
-    b = 2.0 * np.asarray(v, np.float64) - 1.0
-    horiz = np.abs(a) > np.abs(b)
-    r = np.where(horiz, a, b)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        phi = np.where(horiz, 0.25 * np.pi * (b / a), 0.5 * np.pi - 0.25 * np.pi * (a / b))
-    zero = (a == 0.0) & (b == 0.0)
-    phi = np.where(zero, 0.0, phi)
-    r = np.where(zero, 0.0, r)
-    return r * np.cos(phi), r * np.sin(phi)
-
-
 def coc_shear(pts: np.ndarray, depth: np.ndarray, ldim: int, camera: dict, width: int,
               height: int) -> tuple[np.ndarray, np.ndarray]:
     """§6.2 lens shear of each sample: ``(k (n, 2), disk (n, 2))``.
@@ -114,7 +101,7 @@ def coc_shear(pts: np.ndarray, depth: np.ndarray, ldim: int, camera: dict, width
     c1 = float(camera["focal_length_px"])
     f = float(camera["focus_distance"])
     r = float(camera["lens_radius"])
-    du, dv = concentric_disk(pts[:, ldim], pts[:, ldim + 1])
+    du, dv = concentric_disk_array(pts[:, ldim], pts[:, ldim + 1])
     sx = (2.0 * pts[:, 0] - 1.0) * width / (2.0 * c1)      # pinhole image plane, z = 1
     sy = (1.0 - 2.0 * pts[:, 1]) * height / (2.0 * c1)
     ray = np.sqrt((f * sx - r * du) ** 2 + (f * sy - r * dv) ** 2 + f * f)
