@@ -176,9 +176,12 @@ def raw_config(oracle: dict, w: int, h: int, spp: int, sampler: str | dict,
 #   leaf) in the enclosed tracer scenes.
 KDPAR_FAILING: set[str] = set()   # none since the default preset (base layer, base pass)
 # other owners' samplers that fail a case today
-OTHERS_FAILING = {  # mdas_iso's nearest-sample integration on 15 pixels with 15 or 60 samples
-    "mdas_iso-soft_shadow-3x5-1spp": "mdas_iso: baselines helper",
-    "mdas_iso-soft_shadow-3x5-4spp": "mdas_iso: baselines helper",
+# mdas_iso's plain leaf integration of a 15 or 60-sample tree on 3x5 pixels: x (3 pixels in
+# the metric, shorter than a non-image dimension's nonimage_extent = 4) is split last, so a
+# leaf's sample covers a whole row (relMSE 1.6-9.6 at 1 spp over seeds 0-7; README "Limits")
+OTHERS_FAILING = {
+    "mdas_iso-soft_shadow-3x5-1spp": "mdas_iso: a leaf spans its row at 15 samples",
+    "mdas_iso-soft_shadow-3x5-4spp": "mdas_iso: a leaf spans its row at 60 samples",
 }
 
 
@@ -351,25 +354,52 @@ def _tree(d: int, cap: int, pts: np.ndarray):
     return tree
 
 
-@pytest.mark.xfail(strict=True, reason=LEAD)
 @pytest.mark.parametrize("d", [2, 7])
 def test_duplicate_sample_coordinates_keep_the_tree_valid(d):
     """Coincident samples cannot be split apart (zero-width splits are refused): their
-    leaf may hold more than U, the invariants still hold and darts still go in.
-
-    Fails today: a leaf's sample slots hold U + 1 entries, so more than U + 1 coincident
-    samples (8 at U = 4) leave some samples in no leaf (``Tree.check``: "a sample is in no
-    leaf"), the kernels writing past the leaf's row."""
+    leaf may hold more than U (``slots`` widens), the other samples are split off them,
+    the invariants still hold and darts still go in."""
     rng = np.random.default_rng(1)
     pts = np.concatenate([np.full((40, d), 0.3), rng.random((20, d))])
     tree = _tree(d, 4, pts)
     assert (tree.leaf_of_samples() >= 0).all(), "a sample is in no leaf"
     tree.check()
-    idx, darts = tree.throw(16, 7)
-    assert len(idx) == 16 and np.isfinite(darts).all()
+    leaves = tree.leaves()
+    assert tree.a.nsamp[leaves].max() >= 40 and (tree.a.nsamp[leaves] <= 40 + 4).all()
+    idx, darts = tree.throw(16, 7)     # one dart per leaf on the heap (every leaf, once)
+    assert len(idx) == min(16, len(leaves)) and np.isfinite(darts).all()
     tree.store(idx, np.full((len(idx), 3), 0.5), None)
     tree.check()
     assert np.isfinite(tree.a.err[tree.leaves()]).all()
+    thrown = len(idx)
+    for seed in range(8, 14):          # rounds of darts around the coincident samples
+        idx, darts = tree.throw(16, seed)
+        assert len(idx) >= 1 and np.isfinite(darts).all()
+        thrown += len(idx)
+        tree.store(idx, np.full((len(idx), 3), 0.5), None)
+    tree.check()
+    assert tree.n_samples == 60 + thrown
+    assert tree.a.nsamp[tree.leaves()].max() >= 40      # still together, in one leaf
+
+
+@pytest.mark.parametrize("d", [2, 7])
+def test_a_full_row_of_coincident_samples_widens_for_darts_and_fake_samples(d):
+    """U + 1 coincident samples fill their leaf's row of ``slots`` exactly: the next dart
+    (``throw``) and the next fake sample (``fill_band``) into that leaf widen it and go in,
+    with exact counts."""
+    from kdpar.samplers.kdpar.layout import LOCATION
+
+    tree = _tree(d, 4, np.full((5, d), 0.3))
+    assert tree.a.slots.shape[1] == 5 and tree.a.nsamp[0] == 5
+    idx, darts = tree.throw(1, 3)
+    assert len(idx) == 1 and tree.a.slots.shape[1] == 10
+    tree.store(idx, np.full((1, 3), 0.5), None)
+    tree.check()
+    tree = _tree(d, 4, np.full((5, d), 0.3))
+    tree.fill_band(np.full((1, d), 0.25), np.full((1, d), 0.35), 3, 1e-9, 5)
+    assert tree.n_samples == 8 and (tree.a.kind[5:8] == LOCATION).all()
+    assert tree.a.slots.shape[1] == 10
+    tree.check()
 
 
 def test_node_volumes_far_below_1e300_use_log_volumes():

@@ -179,6 +179,48 @@ def _split_median(t, scale, node):
         elif a < v < b:
             return _do_split(t, node, dim, v)
         lens[dim] = -1.0
+    return _split_nearest_gap(t, scale, node, vals)
+
+
+@njit(cache=True)
+def _split_nearest_gap(t, scale, node, vals):
+    """The median coincides along every dimension (duplicate coordinates): split the longest
+    free (unsnapped) dimension at the gap between distinct values nearest the median, so
+    that coincident samples leave the rest; -1 if the samples coincide along every free
+    dimension (and share a grid cell along the snapped ones: no plane separates them)."""
+    d = t.lo.shape[1]
+    n = t.nsamp[node]
+    lens = (t.hi[node] - t.lo[node]) * scale
+    for _ in range(d):
+        dim = 0
+        for j in range(1, d):
+            if lens[j] > lens[dim]:
+                dim = j
+        if lens[dim] < 0.0:
+            break
+        lens[dim] = -1.0
+        if t.snap[dim] > 0.0:
+            continue                             # _split_median tried every grid plane
+        for q in range(n):
+            x = t.pts[t.slots[node, q], dim]
+            i = q
+            while i > 0 and vals[i - 1] > x:
+                vals[i] = vals[i - 1]
+                i -= 1
+            vals[i] = x
+        k = n // 2
+        best = -1
+        for i in range(1, n):
+            if vals[i - 1] < vals[i] and (best < 0 or abs(i - k) < abs(best - k)):
+                best = i
+        if best < 0:
+            continue
+        a = vals[best - 1]
+        b = vals[best]
+        v = 0.5 * (a + b)
+        if not a < v < b:
+            v = b                                # adjacent floats: a goes left, b right
+        return _do_split(t, node, dim, v)
     return -1
 
 
@@ -248,9 +290,17 @@ def _add_sample(t, node, s, cap):
 
 @njit(cache=True)
 def insert_points(t, cap, first, count):
-    """Insert stored samples ``first .. first+count`` into their leaves (splitting)."""
+    """Insert stored samples ``first .. first+count`` into their leaves (splitting).
+
+    Returns the first sample not inserted: ``first + count``, or earlier when a leaf whose
+    samples no plane separates has filled its row of ``slots`` (the caller widens it and
+    resumes there)."""
+    width = t.slots.shape[1]
     for s in range(first, first + count):
         node = _descend(t, t.pts[s], 0)
+        if t.nsamp[node] >= width:
+            t.cnt[0].dirty = 0
+            return s
         # _add_sample written out, without its touched-leaf record (callers recompute every
         # leaf after a bulk insert): a call per sample passes the whole tree tuple by value
         # (measured 0.35 us a sample)
@@ -259,6 +309,7 @@ def insert_points(t, cap, first, count):
         if t.nsamp[node] > cap:
             _split_median(t, t.scale, node)
     t.cnt[0].dirty = 0
+    return first + count
 
 
 @njit(cache=True)
@@ -364,20 +415,25 @@ def _log_metric_volume(t, node):
 
 
 @njit(cache=True)
-def throw_darts(t, p, nb, seed, out_idx, rec):
+def throw_darts(t, p, nb, state, out_idx, rec):
     """One round of §5 with batch size ``nb``: returns the number of darts thrown; their
-    sample indices are ``out_idx[:k]``, the touched leaves ``t.dirty[:t.cnt[0].dirty]``,
-    and ``rec[k] = (fallback, r, c_aniso, u...)`` records each dart's Poisson test."""
+    sample indices are ``out_idx[:k]``, the touched leaves are appended to
+    ``t.dirty[:t.cnt[0].dirty]``, and ``rec[k] = (fallback, r, c_aniso, u...)`` records
+    each dart's Poisson test. ``state`` (1,) uint64 is the random stream, advanced.
+
+    Stops early, with the leaf left on the heap, when the next leaf's row of ``slots`` is
+    full (samples no plane separates): the caller widens ``slots`` and calls again."""
     d = t.pts.shape[1]
-    state = np.empty(1, np.uint64)
-    state[0] = np.uint64(seed)
+    width = t.slots.shape[1]
     cand = np.empty(d)
     best = np.empty(d)
     u = np.empty(d)
     stack = np.empty(STACK, np.int64)
-    t.cnt[0].dirty = 0
     k = 0
     while k < nb and t.cnt[0].heap > 0:
+        top = t.heap_node[0]
+        if t.nsamp[top] >= width and t.split_dim[top] < 0 and t.version[top] == t.heap_ver[0]:
+            break
         node, ver = _heap_pop(t)
         if t.split_dim[node] >= 0 or t.version[node] != ver or t.band[node] != 0:
             continue                                     # lazy invalidation
@@ -400,32 +456,38 @@ def throw_darts(t, p, nb, seed, out_idx, rec):
 
 
 @njit(cache=True)
-def fill_band(t, p, boxes_lo, boxes_hi, cum_vol, n_fake, r, seed):
+def fill_band(t, p, boxes_lo, boxes_hi, cum_vol, n_fake, r, state):
     """§5.4: ``n_fake`` location-only samples in the band boxes (chosen by volume), each a
-    Poisson dart of radius ``r`` (the subspace's expected final spacing)."""
+    Poisson dart of radius ``r`` (the subspace's expected final spacing). ``state`` (1,)
+    uint64 is the random stream, advanced. Returns the number placed: fewer than
+    ``n_fake`` when a dart's leaf has filled its row of ``slots`` (samples no plane
+    separates; that dart is dropped): the caller widens ``slots`` and places the rest."""
     d = t.pts.shape[1]
-    state = np.empty(1, np.uint64)
-    state[0] = np.uint64(seed)
+    width = t.slots.shape[1]
     cand = np.empty(d)
     best = np.empty(d)
     u = np.empty(d)
     zero = np.zeros(d)
     stack = np.empty(STACK, np.int64)
     total = cum_vol[-1]
-    for _ in range(n_fake):
+    for i in range(n_fake):
         x = _rand(state) * total
         b = 0
         while b < cum_vol.shape[0] - 1 and cum_vol[b] <= x:
             b += 1
         _dart(t, p, boxes_lo[b], boxes_hi[b], r, zero, state, cand, best, u, stack)
+        node = _descend(t, cand, 0)
+        if t.nsamp[node] >= width:
+            t.cnt[0].dirty = 0
+            return i
         s = t.cnt[0].samples
         t.cnt[0].samples = s + 1
         t.pts[s, :] = cand[:]
         t.kind[s] = LOCATION
-        node = _descend(t, cand, 0)
         t.cnt[0].dirty = 0
         _add_sample(t, node, s, p.capacity)
     t.cnt[0].dirty = 0
+    return n_fake
 
 
 @njit(cache=True)

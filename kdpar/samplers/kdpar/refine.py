@@ -23,7 +23,6 @@ from kdpar.config import Config
 from kdpar.dims import metric_scale
 from kdpar.oracle import Oracle
 from kdpar.samplers.base import Task
-from kdpar.samplers.kdpar import _kernels as K
 from kdpar.samplers.kdpar.base_layer import ids_in_pixels, points_of
 from kdpar.samplers.kdpar.borders import band_boxes, extended_box, split_faces
 from kdpar.samplers.kdpar.camera import camera_of
@@ -106,9 +105,8 @@ def refine(config: Config, task: Task, oracle: Oracle) -> Refined:
         density = int(data["final"]) / float(np.prod(hi - lo))
         fake = max(0, int(round(density * bvol.sum())) - n_band)
         if fake:
-            tree.reserve(fake, 2 * fake + 2)
-            K.fill_band(tree.a, tree.prm, blo, bhi, np.cumsum(bvol), fake,
-                        float(data["border"]), np.uint64(rng.integers(0, 2**63)))
+            tree.fill_band(blo, bhi, fake, float(data["border"]),
+                           int(rng.integers(0, 2**63)))
     tree.refresh()
     left = budget
     while left > 0:

@@ -25,8 +25,10 @@ Invariants (checked by :meth:`Tree.check`, and by the property tests):
 1. the leaves tile the root box: their volumes sum to the root's volume, children split
    their parent's box at ``split_val`` along ``split_dim``;
 2. every sample lies in exactly one leaf, inside that leaf's box;
-3. no leaf holds more than U samples (U + 1 only transiently inside a kernel), unless its
-   samples coincide along every dimension;
+3. no leaf holds more than U samples (U + 1 only transiently inside a kernel), unless no
+   plane separates them: they coincide along every dimension, or along every free one
+   while sharing a grid cell (``snap``) along the snapped ones. Such a leaf may hold any
+   number (``slots`` is widened, doubling, when its row fills);
 4. band nodes have band descendants only and are never on the heap as live entries.
 """
 
@@ -123,8 +125,20 @@ class Tree:
         if aux is not None:
             a.aux[s0:s0 + n] = aux
         a.cnt["samples"] = s0 + n
-        K.insert_points(a, self.capacity, s0, n)
+        s = s0
+        while s < s0 + n:
+            s = int(K.insert_points(self.a, self.capacity, s, s0 + n - s))
+            if s < s0 + n:
+                self._widen_slots()
         return idx
+
+    def _widen_slots(self) -> None:
+        """Double the width of ``slots``: a leaf of samples no plane separates (duplicate
+        coordinates) has filled its row (invariant 3's exception)."""
+        old = self.a.slots
+        new = np.full((old.shape[0], 2 * old.shape[1]), -1, old.dtype)
+        new[:, :old.shape[1]] = old
+        self.a = self.a._replace(slots=new)
 
     def split_at(self, node: int, dim: int, value: float) -> int:
         self.reserve(0, 2)
@@ -150,11 +164,32 @@ class Tree:
         self.reserve(nb, 2 * nb + 2)
         out = np.empty(nb, np.int64)
         rec = np.zeros((nb, 3 + self.d))
-        k = K.throw_darts(self.a, self.prm, nb, np.uint64(seed), out, rec)
+        state = np.array([seed], np.uint64)
+        self.a.cnt["dirty"] = 0
+        k = 0
+        while True:
+            k += int(K.throw_darts(self.a, self.prm, nb - k, state, out[k:], rec[k:]))
+            if k == nb or self.count("heap") == 0:
+                break
+            self._widen_slots()                 # the next leaf's row is full
         idx = out[:k]
         self.a.fallback[idx] = rec[:k, 0].astype(np.int8)
         self.last_darts = rec[:k]
         return idx, self.a.pts[idx].copy()
+
+    def fill_band(self, boxes_lo: np.ndarray, boxes_hi: np.ndarray, n_fake: int, r: float,
+                  seed: int) -> None:
+        """§5.4: ``n_fake`` fake (location-only) Poisson samples of radius ``r`` in the band
+        boxes, chosen by volume."""
+        self.reserve(n_fake, 2 * n_fake + 2)
+        cum_vol = np.cumsum(np.prod(boxes_hi - boxes_lo, axis=1))
+        state = np.array([seed], np.uint64)
+        left = n_fake
+        while left > 0:
+            left -= int(K.fill_band(self.a, self.prm, boxes_lo, boxes_hi, cum_vol, left, r,
+                                    state))
+            if left > 0:
+                self._widen_slots()             # a dart's leaf row is full
 
     def store(self, idx: np.ndarray, rgb: np.ndarray, aux: np.ndarray | None) -> None:
         """Write the values of thrown darts and update the touched leaves."""
@@ -164,6 +199,19 @@ class Tree:
         touched = self.a.dirty[:self.count("dirty")].copy()
         self.reserve(0, len(touched))
         K.update_leaves(self.a, self.prm, idx, lum, aux, touched)
+
+    def _separable(self, leaf: int) -> bool:
+        """Whether some plane separates the samples of ``leaf`` (invariant 3)."""
+        a = self.a
+        p = a.pts[a.slots[leaf, :a.nsamp[leaf]]]
+        lo, hi = p.min(axis=0), p.max(axis=0)
+        for j in range(self.d):
+            g = a.snap[j]
+            if g <= 0.0 and hi[j] > lo[j]:
+                return True
+            if g > 0.0 and math.floor(hi[j] * g) / g > lo[j]:
+                return True
+        return False
 
     # -- invariants ------------------------------------------------------------------------
     def leaf_of_samples(self) -> np.ndarray:
@@ -187,7 +235,8 @@ class Tree:
         assert counts.sum() == self.n_samples, "a sample is in two leaves"
         p = a.pts[:self.n_samples]
         assert (p >= a.lo[owner]).all() and (p < a.hi[owner]).all(), "sample off leaf"
-        assert (a.nsamp[leaves] <= self.capacity).all(), "leaf above capacity"
+        for leaf in leaves[a.nsamp[leaves] > self.capacity]:
+            assert not self._separable(leaf), "leaf above capacity"
         inner = a.split_dim[:self.n_nodes] >= 0
         kids = a.left[:self.n_nodes][inner]
         band = a.band[:self.n_nodes]
