@@ -114,6 +114,42 @@ def test_sobol_scramble_is_a_per_pixel_owen_scramble():
     assert reverse_bits(x).tolist() == [0x80000000, 0x40000000, 1]
 
 
+@pytest.mark.parametrize("d", [1, 2, 3, 5, 7, 16])
+def test_sobol_points_are_scipys_bit_for_bit(d):
+    """kdpar's own Sobol generator (no scipy.stats import) gives scipy's unscrambled
+    points, in the same order, for every prefix length (not only powers of two)."""
+    from scipy.stats import qmc
+
+    for n in (1, 2, 3, 7, 64, 1000, 4096):
+        m = max(0, (n - 1).bit_length())
+        ref = qmc.Sobol(d, scramble=False, bits=32).random_base2(m)[:n]
+        ref = (ref * 4294967296.0).astype(np.uint64).astype(np.uint32)
+        assert np.array_equal(sobol_uint32(n, d), ref), (n, d)
+
+
+def test_scrambled_points_kernel_matches_the_numpy_reference():
+    """The one-pass numba kernel of ``scrambled_points`` gives the array-operation
+    reference's points bit for bit (any pixel order, pixel ids past 2^32, every d)."""
+    from kdpar.samplers.sobol import scrambled_points, scrambled_points_numpy
+
+    rng = np.random.default_rng(4)
+    for w, h, d in ((7, 5, 2), (64, 64, 5), (65536, 65536, 7)):
+        n = 3000
+        cols = rng.integers(0, w, n)
+        rows = rng.integers(0, h, n)
+        order = np.lexsort((cols, rows))
+        cols, rows = cols[order], rows[order]
+        idx = rng.integers(0, 64, n)
+        base = sobol_uint32(64, d)
+        a = scrambled_points(9, 3, w, h, cols, rows, idx, d, base=base)
+        b = scrambled_points_numpy(9, 3, w, h, cols, rows, idx, d, base)
+        assert np.array_equal(a, b)
+        shuffled = rng.permutation(n)           # not pixel by pixel
+        a = scrambled_points(9, 3, w, h, cols[shuffled], rows[shuffled], idx[shuffled], d,
+                             base=base)
+        assert np.array_equal(a, b[shuffled])
+
+
 def test_grid_shape():
     assert grid_shape(16) == (4, 4)
     assert grid_shape(8) == (2, 4)

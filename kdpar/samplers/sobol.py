@@ -9,8 +9,8 @@ parameter       default  meaning
 ==============  =======  ====================================================
 
 Every pixel takes the first spp points of the D-dimensional Sobol sequence (Joe-Kuo
-direction numbers, from ``scipy.stats.qmc``), the first two coordinates placing the sample
-inside the pixel and the others covering the non-image dimensions. Each pixel and each
+direction numbers, the table of ``scipy.stats.qmc``), the first two coordinates placing the
+sample inside the pixel and the others covering the non-image dimensions. Each pixel and each
 dimension is Owen-scrambled independently with the hash-based nested uniform scramble of
 Burley (2020), "Practical Hash-based Owen Scrambling", keyed by (seed, pixel, dimension),
 so pixels are decorrelated and the stratification of every power-of-two prefix is kept.
@@ -30,7 +30,7 @@ from kdpar import seeding
 from kdpar.config import Config
 from kdpar.oracle import Oracle
 from kdpar.registry import Plugin
-from kdpar.samplers import bands
+from kdpar.samplers import _owen, bands
 from kdpar.samplers.base import Plan, Task, TaskResult
 
 
@@ -38,9 +38,55 @@ class SobolParams(bands.BandParams):
     type: Literal["sobol"] = "sobol"
 
 
+# Joe and Kuo's direction numbers (new-joe-kuo-6.21201, the table scipy.stats.qmc.Sobol
+# ships) for dimensions 2-16: the primitive polynomial (with its leading and constant
+# terms as bits) and the initial m_1 .. m_s. Dimension 1 is van der Corput's (m_k = 1).
+JOE_KUO = ((3, (1,)), (7, (1, 3)), (11, (1, 3, 1)), (13, (1, 1, 1)), (19, (1, 1, 3, 3)),
+           (25, (1, 3, 5, 13)), (37, (1, 1, 5, 5, 17)), (41, (1, 1, 5, 5, 5)),
+           (47, (1, 1, 7, 11, 19)), (55, (1, 1, 5, 1, 1)), (59, (1, 1, 1, 3, 11)),
+           (61, (1, 3, 5, 5, 31)), (67, (1, 3, 3, 9, 7, 49)), (91, (1, 1, 1, 15, 21, 21)),
+           (97, (1, 3, 1, 13, 27, 49)))
+
+
+def direction_numbers(d: int) -> np.ndarray:
+    """(d, 32) uint32 direction numbers V_k = m_k 2^(31 - k) (Bratley and Fox 1988, for
+    the first ``len(JOE_KUO) + 1`` dimensions)."""
+    v = np.zeros((d, 32), np.uint64)
+    v[0] = 1
+    for j, (poly, m_init) in enumerate(JOE_KUO[:d - 1], start=1):
+        s = poly.bit_length() - 1
+        m = list(m_init)
+        for k in range(s, 32):
+            # m_k = m_{k-s} xor 2^s m_{k-s} xor sum_i a_i 2^i m_{k-i} (a_i: bit s - i of poly)
+            new = m[k - s] ^ (m[k - s] << s)
+            for i in range(1, s):
+                if (poly >> (s - i)) & 1:
+                    new ^= m[k - i] << i
+            m.append(new)
+        v[j] = m
+    return (v << (31 - np.arange(32, dtype=np.uint64))).astype(np.uint32)
+
+
 @lru_cache(maxsize=16)
 def sobol_uint32(n: int, d: int) -> np.ndarray:
-    """The first ``n`` unscrambled ``d``-dimensional Sobol points as 32-bit integers."""
+    """The first ``n`` unscrambled ``d``-dimensional Sobol points as 32-bit integers, in
+    Gray-code order (point i is the xor of the V_k over the set bits of i xor i >> 1): the
+    points of ``scipy.stats.qmc.Sobol(d, scramble=False, bits=32)``, bit for bit
+    (tested), without importing scipy.stats (0.6-1 s per process)."""
+    if d > len(JOE_KUO) + 1:
+        return _scipy_sobol_uint32(n, d)
+    v = direction_numbers(d)
+    gray = np.arange(n, dtype=np.uint64)
+    gray ^= gray >> np.uint64(1)
+    out = np.zeros((n, d), np.uint32)
+    for k in range(max(1, int(n).bit_length())):
+        on = ((gray >> np.uint64(k)) & np.uint64(1)).astype(bool)
+        out[on] ^= v[:, k]
+    out.setflags(write=False)
+    return out
+
+
+def _scipy_sobol_uint32(n: int, d: int) -> np.ndarray:
     from scipy.stats import qmc
 
     m = max(0, math.ceil(math.log2(max(n, 1))))
@@ -98,9 +144,21 @@ def scrambled_points(seed: int, purpose: int, width: int, height: int, cols: np.
     if base is None:
         top = int(idx.max()) + 1 if n else 1
         base = sobol_uint32(1 << max(0, math.ceil(math.log2(top))), d)
+    keys = np.array([seeding.key32(seed, purpose, k) for k in range(d)], np.uint32)
+    pts = np.empty((n, d))
+    _owen.scrambled_points(base, np.asarray(idx, np.int64), np.asarray(cols, np.int64),
+                           np.asarray(rows, np.int64), keys, int(width), int(height), pts)
+    return pts
+
+
+def scrambled_points_numpy(seed: int, purpose: int, width: int, height: int,
+                           cols: np.ndarray, rows: np.ndarray, idx: np.ndarray, d: int,
+                           base: np.ndarray) -> np.ndarray:
+    """:func:`scrambled_points` in numpy array operations (the reference its kernel is
+    tested against)."""
     pixel = (rows.astype(np.uint64) * np.uint64(width) + cols.astype(np.uint64))
     pixel32 = (pixel ^ (pixel >> np.uint64(32))).astype(np.uint32)
-    pts = np.empty((n, d))
+    pts = np.empty((len(cols), d))
     with np.errstate(over="ignore"):
         for k in range(d):
             key = np.uint32(seeding.key32(seed, purpose, k))
