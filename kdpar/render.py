@@ -118,7 +118,7 @@ class RenderJob:
             ckpt.start(resume)
         executor = start_executor(config, self.sampler.predict_tasks(config, self.dimensions))
         try:
-            plan, t_plan = plan_stage(self, ckpt, resume, executor, progress)
+            plan, plan_times = plan_stage(self, ckpt, resume, executor, progress)
             if reference is None and isinstance(self.oracle, ExactOracle):
                 reference, reference_name = exact_reference(self), "exact"
             tasks = task_stage(executor, config, plan, ckpt, resume, progress)
@@ -130,7 +130,7 @@ class RenderJob:
         t_combine = time.perf_counter() - t0
         stats = render_stats(self, plan, tasks, executor, film, image, reference,
                              reference_name,
-                             {"plan": t_plan, "tasks": tasks.seconds, "combine": t_combine})
+                             {**plan_times, "tasks": tasks.seconds, "combine": t_combine})
         samples = sampleset.assemble(tasks.results, plan, {
             **{k: stats[k] for k in ("dimensions", "width", "height", "spp", "seed",
                                      "sampler", "config_hash")},
@@ -153,10 +153,11 @@ def start_executor(config: Config, tasks: int | None = None) -> Executor:
 
 def plan_stage(job: RenderJob, ckpt: Checkpoint | None, resume: bool,
                executor: Executor | None = None, progress: ProgressFn | None = None
-               ) -> tuple[Plan, float]:
-    """The sampler's plan and its wall time, from the checkpoint when resuming. A plan with
-    a prelude runs it through the executor (checkpointed like any task) and is replaced by
-    ``sampler.replan``'s final plan, which is saved in its place."""
+               ) -> tuple[Plan, dict[str, float]]:
+    """The sampler's plan and its wall times (``plan`` in all; with a prelude also its
+    parts ``prepare``, ``prelude`` and ``replan``), from the checkpoint when resuming. A
+    plan with a prelude runs it through the executor (checkpointed like any task) and is
+    replaced by ``sampler.replan``'s final plan, which is saved in its place."""
     saved = ckpt.load_plan() if ckpt is not None and resume else None
     if saved is not None:
         plan, seconds = saved
@@ -166,17 +167,21 @@ def plan_stage(job: RenderJob, ckpt: Checkpoint | None, resume: bool,
         seconds = time.perf_counter() - t0
         if ckpt is not None:
             ckpt.save_plan(plan, seconds)
+    stages = {"plan": seconds}
     if plan.prelude:
         if executor is None:
             raise ValueError("a plan with a prelude needs an executor")
         t0 = time.perf_counter()
         pre = task_stage(executor, job.config, Plan(tasks=plan.prelude), ckpt, resume,
                          progress)
+        t1 = time.perf_counter()
         plan = job.sampler.replan(job.config, job.oracle, plan, pre.results)
-        seconds += time.perf_counter() - t0
+        t2 = time.perf_counter()
+        stages = {"plan": seconds + t2 - t0, "prepare": seconds, "prelude": t1 - t0,
+                  "replan": t2 - t1}
         if ckpt is not None:
-            ckpt.save_plan(plan, seconds)
-    return plan, seconds
+            ckpt.save_plan(plan, stages["plan"])
+    return plan, stages
 
 
 def exact_reference(job: RenderJob) -> np.ndarray:

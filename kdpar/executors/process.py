@@ -201,6 +201,9 @@ class ProcessExecutor(Executor):
                         continue
                     self._collect(w, budget, queue, busy, done)
                 self._expire(budget, queue, busy)
+                # the idle workers take their next task before the caller handles these
+                # results (a checkpoint write of each): they do not wait for it
+                self._dispatch(fn, config, plugins, queue, busy)
                 yield from done
             ok = True
         finally:

@@ -1,8 +1,9 @@
-"""Owen-scrambled Sobol points inside numba kernels (the scalar twin of ``samplers.sobol``).
+"""Owen-scrambled Sobol points in numba kernels (the scalar twin of ``samplers.sobol``).
 
 The same hash-based nested uniform scramble as :mod:`kdpar.samplers.sobol` (Burley 2020,
 "Practical Hash-based Owen Scrambling"): ``owen(reverse(x) + seed ...)``, with the per-pixel
-seed ``hash32(pixel32 ^ key[dim])``. A test keeps the two equal.
+seed ``hash32(pixel32 ^ key[dim])``. A test keeps the two equal
+(``tests/test_baselines.py``).
 """
 
 from __future__ import annotations
@@ -70,9 +71,26 @@ def seeded_point(table: np.ndarray, k: int, seeds: np.ndarray, out: np.ndarray) 
 
 
 @njit(cache=True)
-def scrambled_point(table: np.ndarray, k: int, keys: np.ndarray, pix: np.uint32,
-                    out: np.ndarray) -> None:
-    """``out[j]`` in [0, 1): point ``k`` of the sequence scrambled by ``hash32(pix ^ keys[j])``."""
-    for j in range(out.shape[0]):
-        s = hash32(np.uint32(pix ^ keys[j]))
-        out[j] = float(owen32(table[k, j], s)) * _INV32
+def scrambled_points(table: np.ndarray, idx: np.ndarray, cols: np.ndarray, rows: np.ndarray,
+                     keys: np.ndarray, width: int, height: int, out: np.ndarray) -> None:
+    """``out[i]``: point ``idx[i]`` of pixel ``(cols[i], rows[i])``'s scrambled sequence, x
+    and y placed inside the pixel (``samplers.sobol.scrambled_points``, one pass)."""
+    d = out.shape[1]
+    seeds = np.empty(d, np.uint32)
+    last = -1
+    for i in range(out.shape[0]):
+        col = cols[i]
+        row = rows[i]
+        pix = row * width + col
+        if pix != last:                        # points come pixel by pixel: seeds once
+            pixel_seeds(keys, pixel32(col, row, width), seeds)
+            last = pix
+        k = idx[i]
+        for j in range(d):
+            u = float(owen32(table[k, j], seeds[j])) * _INV32
+            if j == 0:
+                out[i, 0] = (col + u) / width
+            elif j == 1:
+                out[i, 1] = (row + u) / height
+            else:
+                out[i, j] = u

@@ -25,7 +25,7 @@ import math
 import numpy as np
 from numba import njit
 
-from kdpar.samplers.kdpar._owen import pixel32, pixel_seeds, seeded_point
+from kdpar.samplers._owen import pixel32, pixel_seeds, seeded_point
 from kdpar.samplers.kdpar.layout import REAL
 
 

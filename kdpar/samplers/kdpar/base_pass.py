@@ -97,20 +97,26 @@ def first_pass(config: Config, layers: list[dict[str, np.ndarray]], b: int
         flat = pixel_of(layer["pts"], w, h)
         if len(flat) == 0:
             continue
-        # each layer's sums over the rows it touches (not the whole image: 37 bincounts of
-        # W x H per subspace cost 0.15 us a sample at 512 x 512), added in at those rows:
-        # the same additions, in the same order, as adding them over the whole image
-        r0, r1 = int(flat.min()) // w, int(flat.max()) // w + 1
-        band = PixelSums.empty(r0, r1, w, sums.n_half.shape[1])
-        band.add(flat - r0 * w, layer["seq"], layer["rgb"], depth)
-        rows = slice(r0 * w, r1 * w)
+        # each layer's sums over the pixel window it touches (not the whole image: 37
+        # bincounts of W x H per subspace cost 0.15 us a sample at 512 x 512; nor its whole
+        # rows, which a tall subspace makes the whole image), added in at that window: the
+        # same additions, in the same order, as adding them over the whole image
+        row, col = np.divmod(flat, w)
+        r0, r1 = int(row.min()), int(row.max()) + 1
+        c0, c1 = int(col.min()), int(col.max()) + 1
+        band = PixelSums.empty(0, r1 - r0, c1 - c0, sums.n_half.shape[1])
+        band.add((row - r0) * (c1 - c0) + (col - c0), layer["seq"], layer["rgb"], depth)
+        win = (slice(r0, r1), slice(c0, c1))
         for name in ("n", "s", "s2", "n_half", "s_half"):
-            getattr(sums, name)[rows] += getattr(band, name)
+            whole = getattr(sums, name)
+            part = getattr(band, name)
+            whole.reshape(h, w, *whole.shape[1:])[win] += part.reshape(r1 - r0, c1 - c0,
+                                                                       *part.shape[1:])
         if band.depth is not None:
             if sums.depth is None:
                 sums.depth, sums.depth_n = np.zeros(w * h), np.zeros(w * h, np.int64)
-            sums.depth[rows] += band.depth
-            sums.depth_n[rows] += band.depth_n
+            sums.depth.reshape(h, w)[win] += band.depth.reshape(r1 - r0, c1 - c0)
+            sums.depth_n.reshape(h, w)[win] += band.depth_n.reshape(r1 - r0, c1 - c0)
     pa = PixelAdaptiveParams(type="pixel_adaptive")
     err = pixel_error(sums, pa)
     return err, funding_error(err, sums.n, max(b, 1), w, pa, FIRST_DILATION)
