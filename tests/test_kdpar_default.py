@@ -42,6 +42,10 @@ def test_exact_sample_count(root, path, w, h, spp):
     assert r.aovs["spp"].sum() == c.total_samples
     assert (r.aovs["spp"] >= min(spp, 2)).all()            # the base layer: every pixel
     assert s["sampler_stats"]["real_samples"] == c.total_samples
+    # stratified Sobol darts: no Poisson figures (null, not a made-up 1)
+    assert s["sampler_stats"]["darts"] == 0
+    assert s["sampler_stats"]["min_distance_ratio"] is None
+    assert s["sampler_stats"]["fallback_share"] is None
     assert np.isfinite(r.image).all()
 
 

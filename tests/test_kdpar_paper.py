@@ -50,6 +50,25 @@ def test_total_samples_exact_and_stats(root):
     assert r.aovs["subspace"].max() == ss["N_Delta"] - 1
 
 
+@pytest.mark.parametrize("mode", ["poisson", "best_candidate"])
+def test_dart_statistics_count_every_dart(root, mode):
+    """stats.json's Poisson figures: every sample but the prepare stage's first U_Omega
+    uniform ones is a dart; the fallback share is fallback / darts; the least distance
+    ratio lies in (0, 1] for poisson (a pass counts as 1) and (0, 2] for best_candidate."""
+    c = cfg(root, "soft_shadow", ("image.width", 24), ("image.height", 24),
+            ("samples.spp", 4), ("sampler.dart_mode", mode))
+    r = render(c)
+    ss = r.stats["sampler_stats"]
+    assert r.stats["samples"] == c.total_samples
+    first = min(ss["prepare_capacity_used"], ss["N_I"])
+    assert ss["darts"] == c.total_samples - first
+    assert ss["fallback_share"] == pytest.approx(ss["fallback_darts"] / ss["darts"])
+    assert 0.0 < ss["min_distance_ratio"] <= (1.0 if mode == "poisson" else 2.0)
+    assert ss["rejected_candidates"] >= ss["fallback_darts"] > 0
+    assert (ss["min_distance_ratio"] < 1.0) == (ss["fallback_darts"] > 0)
+    assert np.array_equal(r.image, render(c).image)
+
+
 def test_bit_identical_and_order_independent(root):
     c = cfg(root, "defocused_edge", ("image.width", 32), ("image.height", 32))
     a = render(c).image

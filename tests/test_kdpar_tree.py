@@ -38,7 +38,7 @@ def poisson_violations(tree: Tree, idx: np.ndarray, rec: np.ndarray) -> int:
     for k, s in enumerate(idx):
         if rec[k, 0] != 0:
             continue
-        r, c, u = rec[k, 1], rec[k, 2], rec[k, 3:]
+        r, c, u = rec[k, 1], rec[k, 2], rec[k, 4:]
         e = (tree.a.pts[:s] - tree.a.pts[s]) * tree.scale
         d2 = (e * e).sum(axis=1) - c * (e @ u) ** 2
         if len(d2) and d2.min() < r * r * (1 - 1e-9):
@@ -74,6 +74,47 @@ def test_invariants_every_round_and_poisson(d, cap, batch, seed, aniso):
     leaves = tree.leaves(band=None)
     assert (tree.a.nsamp[leaves] == 1).all()
     assert len(leaves) == tree.n_samples
+
+
+def nearest(tree: Tree, s: int, c: float, u: np.ndarray) -> float:
+    """Brute force: the metric distance from sample ``s`` to its nearest earlier sample."""
+    e = (tree.a.pts[:s] - tree.a.pts[s]) * tree.scale
+    d2 = (e * e).sum(axis=1) - c * (e @ u) ** 2
+    return float(np.sqrt(max(d2.min(), 0.0))) if len(d2) else np.inf
+
+
+@settings(max_examples=10, deadline=None)
+@given(d=st.integers(2, 7), seed=st.integers(0, 2**31), aniso=st.sampled_from([0.0, 2.0]),
+       mode=st.sampled_from(["poisson", "best_candidate"]))
+def test_dart_distances_and_poisson_statistics_are_exact(d, seed, aniso, mode):
+    """Every dart records its true distance to the nearest earlier sample (brute force):
+    a passing Poisson dart records r (it searched within r only) and is at least r away;
+    a fallback dart and a best-candidate dart record their distance (a best candidate
+    capped at 2 r). ``fallback`` counts the darts below r, ``rejected`` the candidates
+    below r (each dart at least one for a fallback), and the tree's min_distance_ratio is
+    the least distance / r."""
+    params = KdparParams(anisotropy=aniso, dart_mode=mode, dart_tries=4, batch_size=16)
+    tree, rng = make_tree(d, 6, params, 40, seed)
+    ratios, below, thrown = [], 0, 0
+    for _ in range(6):
+        idx, _ = tree.throw(16, int(rng.integers(0, 2**63)))
+        rec = tree.last_darts
+        for k, s in enumerate(idx):
+            r, c, dist, u = rec[k, 1], rec[k, 2], rec[k, 3], rec[k, 4:]
+            true = nearest(tree, s, c, u)
+            if mode == "poisson" and rec[k, 0] == 0:
+                assert dist == r and true >= r * (1 - 1e-9)
+            else:
+                assert np.isclose(dist, min(true, 2 * r if mode == "best_candidate" else r),
+                                  rtol=1e-9, atol=1e-12)
+            assert (rec[k, 0] == 1) == (dist < r)
+            ratios.append(dist / r)
+            below += dist < r
+        thrown += len(idx)
+        tree.store(idx, integrand(tree.a.pts[idx]), None)
+    assert tree.darts == thrown and tree.count("fallback") == below
+    assert tree.count("rejected") >= below
+    assert tree.min_distance_ratio == min(ratios)
 
 
 def test_bulk_insert_splits_at_capacity_and_heap_orders_errors():

@@ -21,7 +21,9 @@ parameter                 default     paper       path   meaning
                                                          its first Owen-scrambled Sobol points
 ``base_min``              2                       D      base points per pixel at least
 ``dart_mode``             sobol       poisson     both   sobol: warped per-pixel Sobol darts in
-                                                         stages; poisson: §5's darts
+                                                         stages; poisson: §5's darts;
+                                                         best_candidate: §5's loop, the
+                                                         farthest of dart_tries candidates
 ``stages``                8                       D      rounds of sobol darts
 ``refine_capacity``       32          8           both   U_Omega of the sub kd-trees
 ``split_rule``            variation   longest     both   split across the largest variation or
@@ -33,6 +35,7 @@ parameter                 default     paper       path   meaning
 ``nonimage_extent``       4.0                     both   pixel units a non-image dimension spans
 ``rho``                   0.5                     P      eq. 4 rho (and eq. 4's border width)
 ``dart_tries``            8                       P      Poisson candidates, then the best one
+                                                         (best_candidate: its candidates)
 ``batch_size``            64                      P      B: Poisson darts per oracle call
 ``eps0``                  0.02                    both   eq. 5 guard |f - f~| / (f~ + eps0)
 ``alpha_blend``           true                    both   eq. 6 blend with the parent's ideal
@@ -70,6 +73,7 @@ Stages (pure functions): :mod:`.prepare` (section 4, in ``plan``), the base pass
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
@@ -161,6 +165,8 @@ class KdparSampler:
                         "max": int(final.max())},
             "prepare_rejected_candidates": prep.tree.count("rejected"),
             "prepare_fallback_darts": prep.tree.count("fallback"),
+            "prepare_darts": prep.tree.darts,
+            "prepare_min_distance_ratio": _finite_or_none(prep.tree.min_distance_ratio),
             "prepare_s": prep.seconds,
         }
         if p.budgets == "base_pass":                   # eq. 9 after the base pass
@@ -189,6 +195,7 @@ class KdparSampler:
             real = int(len(task.data.get("points", ())) + len(task.data.get("base_pts", ()))
                        + st_ref.evaluations)
             stats = {**st, "fake_samples": 0, "rejected_candidates": 0, "fallback_darts": 0,
+                     "darts": 0,
                      "refine_s": t1 - t0, "reconstruct_s": t2 - t1, "real_samples": real}
             return TaskResult(id=task.id, window=window, channels=channels, samples=real,
                               evaluations=st_ref.evaluations, seconds=t2 - t0, stats=stats,
@@ -207,7 +214,8 @@ class KdparSampler:
         real = int(len(task.data["points"]) + ref.evaluations)
         stats = {**st, "fake_samples": ref.fake,
                  "rejected_candidates": ref.tree.count("rejected"),
-                 "fallback_darts": ref.tree.count("fallback"),
+                 "fallback_darts": ref.tree.count("fallback"), "darts": ref.tree.darts,
+                 "min_distance_ratio": _finite_or_none(ref.tree.min_distance_ratio),
                  "refine_s": t1 - t0, "reconstruct_s": t2 - t1, "real_samples": real}
         return TaskResult(id=task.id, window=window, channels=channels, samples=real,
                           evaluations=ref.evaluations, seconds=t2 - t0, stats=stats,
@@ -226,6 +234,7 @@ class KdparSampler:
             "rejected_candidates": total("rejected_candidates")
             + s.get("prepare_rejected_candidates", 0),
             "fallback_darts": total("fallback_darts") + s.get("prepare_fallback_darts", 0),
+            "darts": total("darts") + s.get("prepare_darts", 0),
             "outliers_removed": total("outliers_removed"),
             "leaves": total("leaves"),
             "max_depth": max((r.stats.get("max_depth", 0) for r in results), default=0),
@@ -235,7 +244,16 @@ class KdparSampler:
                          "reconstruct": float(sum(r.stats.get("reconstruct_s", 0.0)
                                                   for r in results))},
         })
+        # the Poisson property the darts reached (none for stratified Sobol darts)
+        ratios = [v for v in [s.get("prepare_min_distance_ratio")]
+                  + [r.stats.get("min_distance_ratio") for r in results] if v is not None]
+        s["min_distance_ratio"] = min(ratios) if ratios else None
+        s["fallback_share"] = s["fallback_darts"] / s["darts"] if s["darts"] else None
         return s
+
+
+def _finite_or_none(x: float) -> float | None:
+    return float(x) if math.isfinite(x) else None
 
 
 PLUGIN = Plugin("kdpar", KdparParams, lambda config: KdparSampler())

@@ -30,6 +30,7 @@ from kdpar.samplers.kdpar.poisson import log_poisson_radius
 from kdpar.samplers.splitmix import rand as _rand
 
 STACK = 512
+NEIGHBOURS = 4096   # samples a best-candidate dart gathers at most (else: a tree search)
 
 
 @njit(cache=True)
@@ -321,7 +322,8 @@ def split_at(t, node, dim, v):
 @njit(cache=True)
 def _min_dist(t, cand, r, u, c_aniso, stop, stack):
     """Smallest (anisotropic) metric distance from ``cand`` to a stored sample, searched only
-    within ``r`` (``r`` if none is closer); returns early below ``stop``."""
+    within ``r`` (``r`` if none is closer) and, once one is found, within the best so far;
+    returns early below ``stop``."""
     d = t.pts.shape[1]
     scale = t.scale
     best = r
@@ -365,14 +367,19 @@ def _min_dist(t, cand, r, u, c_aniso, stop, stack):
                 best = math.sqrt(max(d2, 0.0))
                 if best < stop:
                     return best
+                # prune with the best distance so far, not r: nothing farther can win
+                r2 = best * best / (1.0 - c_aniso) if c_aniso < 1.0 else math.inf
     return best
 
 
 @njit(cache=True)
-def _dart(t, p, blo, bhi, r, aniso_vec, state, cand, best, u, stack):
-    """Throw one dart into the box ``blo..bhi`` with radius ``r`` (eq. 2-4); the best of
-    ``tries`` candidates when all fail. Returns (passed, c_aniso); ``u`` holds the unit
-    anisotropic direction (the metric is ``|e|^2 - c_aniso (e . u)^2``)."""
+def _dart(t, p, blo, bhi, r, aniso_vec, state, cand, best, u, stack, nbr):
+    """Throw one dart into the box ``blo..bhi`` with radius ``r`` (eq. 2-4). ``poisson``:
+    candidates until one is at least ``r`` from every sample, the best of ``tries`` when
+    all fail; ``best_candidate``: the farthest of ``tries`` candidates (:func:`_best_of`).
+    Returns (passed, c_aniso, distance): ``u`` holds the unit anisotropic direction (the
+    metric is ``|e|^2 - c_aniso (e . u)^2``), distance is the dart's distance to its
+    nearest sample (``r`` for a passing Poisson dart: searched within ``r`` only)."""
     d = t.pts.shape[1]
     anorm = 0.0
     for j in range(d):
@@ -387,23 +394,124 @@ def _dart(t, p, blo, bhi, r, aniso_vec, state, cand, best, u, stack):
     else:
         for j in range(d):
             u[j] = 0.0
+    if p.best_candidate:
+        return _best_of(t, p, blo, bhi, r, u, c_aniso, state, cand, best, stack, nbr)
     bestd = -1.0
     for _ in range(max(p.tries, 1)):
-        for j in range(d):
-            x = blo[j] + _rand(state) * (bhi[j] - blo[j])
-            if x >= bhi[j]:                      # rounding: stay inside [lo, hi)
-                x = blo[j] + 0.5 * (bhi[j] - blo[j])
-            cand[j] = x
+        _candidate(blo, bhi, state, cand)
         dm = _min_dist(t, cand, r, u, c_aniso, max(bestd, 0.0), stack)
         if dm >= r:
-            return True, c_aniso
+            return True, c_aniso, r
         t.cnt[0].rejected += 1
         if dm > bestd:
             bestd = dm
             best[:] = cand[:]
     cand[:] = best[:]
     t.cnt[0].fallback += 1
-    return False, c_aniso
+    return False, c_aniso, bestd
+
+
+@njit(cache=True, inline="always")
+def _candidate(blo, bhi, state, cand):
+    """A uniform point of the box ``blo..bhi``."""
+    for j in range(cand.shape[0]):
+        x = blo[j] + _rand(state) * (bhi[j] - blo[j])
+        if x >= bhi[j]:                          # rounding: stay inside [lo, hi)
+            x = blo[j] + 0.5 * (bhi[j] - blo[j])
+        cand[j] = x
+
+
+@njit(cache=True)
+def _gather(t, blo, bhi, reach2, stack, nbr):
+    """The samples of the leaves within Euclidean (metric-scaled) ``sqrt(reach2)`` of the
+    box ``blo..bhi``, into ``nbr``; returns their number, or -1 when they do not fit."""
+    d = t.pts.shape[1]
+    scale = t.scale
+    m = 0
+    top = 1
+    stack[0] = 0
+    while top > 0:
+        top -= 1
+        node = stack[top]
+        gap = 0.0
+        for j in range(d):
+            if t.hi[node, j] < blo[j]:
+                g = (blo[j] - t.hi[node, j]) * scale[j]
+                gap += g * g
+            elif t.lo[node, j] > bhi[j]:
+                g = (t.lo[node, j] - bhi[j]) * scale[j]
+                gap += g * g
+        if gap >= reach2:
+            continue
+        if t.split_dim[node] >= 0:
+            if top + 2 > stack.shape[0]:
+                return -1
+            stack[top] = t.left[node]
+            stack[top + 1] = t.left[node] + 1
+            top += 2
+            continue
+        if m + t.nsamp[node] > nbr.shape[0]:
+            return -1
+        for q in range(t.nsamp[node]):
+            nbr[m] = t.slots[node, q]
+            m += 1
+    return m
+
+
+@njit(cache=True)
+def _nearest_of(t, nbr, m, cand, r, u, c_aniso, stop):
+    """:func:`_min_dist` over the gathered samples ``nbr[:m]`` instead of the tree."""
+    d = t.pts.shape[1]
+    scale = t.scale
+    best = r
+    for i in range(m):
+        s = nbr[i]
+        d2 = 0.0
+        proj = 0.0
+        for j in range(d):
+            e = (t.pts[s, j] - cand[j]) * scale[j]
+            d2 += e * e
+            proj += e * u[j]
+        if c_aniso > 0.0:
+            d2 -= c_aniso * proj * proj         # §5.3: closer along the anisotropic vector
+        if d2 < best * best:
+            best = math.sqrt(max(d2, 0.0))
+            if best < stop:
+                return best
+    return best
+
+
+@njit(cache=True)
+def _best_of(t, p, blo, bhi, r, u, c_aniso, state, cand, best, stack, nbr):
+    """Best-candidate dart (Mitchell 1991, as MDAS throws them): the samples within
+    ``2 r`` (metric) of the box are gathered once, then ``tries`` candidates are scored
+    against that small array and the farthest (distances capped at ``2 r``, the first of
+    equals) is kept; no rejection loop. ``rejected`` counts candidates closer than ``r``,
+    ``fallback`` darts whose best is. A neighbourhood too large for ``nbr`` is searched in
+    the tree per candidate instead. (Gathering for the Poisson darts too was measured 4.5x
+    slower on billiards at 128 x 128: a passing candidate often comes first, and the
+    box-to-box gather prunes less than a point search.)"""
+    cap = 2.0 * r
+    m = _gather(t, blo, bhi, cap * cap / (1.0 - c_aniso) if c_aniso < 1.0 else math.inf,
+                stack, nbr)
+    bestd = -1.0
+    for _ in range(max(p.tries, 1)):
+        _candidate(blo, bhi, state, cand)
+        # a candidate below both r and the best so far is rejected and cannot win
+        stop = min(r, bestd)
+        if m < 0:
+            dm = _min_dist(t, cand, cap, u, c_aniso, stop, stack)
+        else:
+            dm = _nearest_of(t, nbr, m, cand, cap, u, c_aniso, stop)
+        if dm < r:
+            t.cnt[0].rejected += 1
+        if dm > bestd:
+            bestd = dm
+            best[:] = cand[:]
+    cand[:] = best[:]
+    if bestd < r:
+        t.cnt[0].fallback += 1
+    return bestd >= r, c_aniso, bestd
 
 
 @njit(cache=True)
@@ -418,8 +526,9 @@ def _log_metric_volume(t, node):
 def throw_darts(t, p, nb, state, out_idx, rec):
     """One round of §5 with batch size ``nb``: returns the number of darts thrown; their
     sample indices are ``out_idx[:k]``, the touched leaves are appended to
-    ``t.dirty[:t.cnt[0].dirty]``, and ``rec[k] = (fallback, r, c_aniso, u...)`` records
-    each dart's Poisson test. ``state`` (1,) uint64 is the random stream, advanced.
+    ``t.dirty[:t.cnt[0].dirty]``, and ``rec[k] = (fallback, r, c_aniso, distance, u...)``
+    records each dart's Poisson test (:func:`_dart`). ``state`` (1,) uint64 is the random
+    stream, advanced.
 
     Stops early, with the leaf left on the heap, when the next leaf's row of ``slots`` is
     full (samples no plane separates): the caller widens ``slots`` and calls again."""
@@ -429,6 +538,7 @@ def throw_darts(t, p, nb, state, out_idx, rec):
     best = np.empty(d)
     u = np.empty(d)
     stack = np.empty(STACK, np.int64)
+    nbr = np.empty(NEIGHBOURS, np.int64)
     k = 0
     while k < nb and t.cnt[0].heap > 0:
         top = t.heap_node[0]
@@ -439,8 +549,8 @@ def throw_darts(t, p, nb, state, out_idx, rec):
             continue                                     # lazy invalidation
         logvol = _log_metric_volume(t, node)
         r = math.exp(log_poisson_radius(logvol, d, float(p.capacity), p.rho))   # eq. 2-4
-        ok, c_aniso = _dart(t, p, t.lo[node], t.hi[node], r, t.aniso[node], state, cand,
-                            best, u, stack)
+        ok, c_aniso, dm = _dart(t, p, t.lo[node], t.hi[node], r, t.aniso[node], state,
+                                cand, best, u, stack, nbr)
         s = t.cnt[0].samples
         t.cnt[0].samples = s + 1
         t.pts[s, :] = cand[:]
@@ -448,7 +558,8 @@ def throw_darts(t, p, nb, state, out_idx, rec):
         rec[k, 0] = 0.0 if ok else 1.0
         rec[k, 1] = r
         rec[k, 2] = c_aniso
-        rec[k, 3:] = u[:]
+        rec[k, 3] = dm
+        rec[k, 4:] = u[:]
         out_idx[k] = s
         _add_sample(t, node, s, p.capacity)
         k += 1
@@ -469,13 +580,14 @@ def fill_band(t, p, boxes_lo, boxes_hi, cum_vol, n_fake, r, state):
     u = np.empty(d)
     zero = np.zeros(d)
     stack = np.empty(STACK, np.int64)
+    nbr = np.empty(NEIGHBOURS, np.int64)
     total = cum_vol[-1]
     for i in range(n_fake):
         x = _rand(state) * total
         b = 0
         while b < cum_vol.shape[0] - 1 and cum_vol[b] <= x:
             b += 1
-        _dart(t, p, boxes_lo[b], boxes_hi[b], r, zero, state, cand, best, u, stack)
+        _dart(t, p, boxes_lo[b], boxes_hi[b], r, zero, state, cand, best, u, stack, nbr)
         node = _descend(t, cand, 0)
         if t.nsamp[node] >= width:
             t.cnt[0].dirty = 0

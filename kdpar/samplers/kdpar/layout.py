@@ -151,6 +151,7 @@ class KernelParams(NamedTuple):
     anisotropy: float       # §5.3 strength (0: isotropic)
     max_stretch: float      # §5.3 cap of the stretch
     tries: int              # Poisson candidates per dart
+    best_candidate: bool    # darts: the farthest of ``tries`` (no rejection loop)
     f_strength: float       # lambda of F_x
     c1: float               # eq. 7: focal length in pixels
     focus: float            # eq. 7: focus distance

@@ -59,9 +59,10 @@ class KdparParams(PluginParams):
                                  "(0: none, the paper)")
     base_min: int = Field(default=2, ge=1, description="base points per pixel at least")
     # refine (section 5)
-    dart_mode: Literal["sobol", "poisson"] = Field(
+    dart_mode: Literal["sobol", "poisson", "best_candidate"] = Field(
         default="sobol", description="sobol: stratified darts, warped per-pixel Sobol "
-        "points in stages; poisson: the paper's darts with rejection")
+        "points in stages; poisson: the paper's darts with rejection; best_candidate: "
+        "the paper's loop with the farthest of dart_tries candidates, no rejection")
     stages: int = Field(default=8, ge=1, le=64, description="rounds of sobol darts")
     refine_capacity: int = Field(default=32, ge=2, le=64, description="U_Omega of refine")
     split_rule: Literal["variation", "longest"] = Field(
@@ -78,7 +79,8 @@ class KdparParams(PluginParams):
     nonimage_extent: float = Field(default=4.0, gt=0.0,
                                    description="pixel units a non-image dimension spans")
     dart_tries: int = Field(default=8, ge=1, le=1000,
-                            description="Poisson candidates per dart, then the best")
+                            description="Poisson candidates per dart, then the best (the "
+                            "candidates of a best_candidate dart)")
     batch_size: int = Field(default=64, ge=1, description="B: Poisson darts per oracle call")
     # error (eq. 5-8)
     eps0: float = Field(default=0.02, gt=0.0, description="eq. 5: |f - f~| / (f~ + eps0)")
@@ -186,6 +188,7 @@ def kernel_params(p: KdparParams, capacity: int, width: int, height: int,
         anisotropy=float(p.anisotropy if p.anisotropic else 0.0),
         max_stretch=float(p.max_stretch),
         tries=int(p.dart_tries),
+        best_candidate=p.dart_mode == "best_candidate",
         f_strength=float(p.f_strength),
         c1=float(camera.get("focal_length_px", 1.0)) if camera else 1.0,
         focus=float(camera.get("focus_distance", 1.0)) if camera else 1.0,

@@ -68,7 +68,9 @@ class Tree:
         a.fx[0] = 1.0
         a.cnt["nodes"] = 1
         self.a: TreeArrays = a
-        self.last_darts = np.zeros((0, 3 + self.d))
+        self.last_darts = np.zeros((0, 4 + self.d))
+        self.darts = 0                        # darts thrown (Poisson statistics)
+        self.min_distance_ratio = math.inf    # min over darts: nearest-sample distance / r
 
     # -- capacity (doubling) ---------------------------------------------------------------
     @property
@@ -163,7 +165,7 @@ class Tree:
         """Throw up to ``nb`` darts (one per highest-error leaf); returns (indices, pts)."""
         self.reserve(nb, 2 * nb + 2)
         out = np.empty(nb, np.int64)
-        rec = np.zeros((nb, 3 + self.d))
+        rec = np.zeros((nb, 4 + self.d))
         state = np.array([seed], np.uint64)
         self.a.cnt["dirty"] = 0
         k = 0
@@ -175,6 +177,10 @@ class Tree:
         idx = out[:k]
         self.a.fallback[idx] = rec[:k, 0].astype(np.int8)
         self.last_darts = rec[:k]
+        if k:
+            self.darts += k
+            self.min_distance_ratio = min(self.min_distance_ratio,
+                                          float((rec[:k, 3] / rec[:k, 1]).min()))
         return idx, self.a.pts[idx].copy()
 
     def fill_band(self, boxes_lo: np.ndarray, boxes_hi: np.ndarray, n_fake: int, r: float,
