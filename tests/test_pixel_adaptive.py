@@ -158,3 +158,42 @@ def test_scene_reference_matches_its_scene_key():
     cfg, ref = scene_config_and_reference("three_balls", 8, "pixel_adaptive", 0)
     assert ref.shape == (64, 64, 3) and cfg.image.width == 64
     assert 0.01 < ref.mean() < 10
+
+
+def _pixel_error_arrays(sums, p):
+    """Step 2 in whole-array operations (the reference of the per-pixel kernel)."""
+    from kdpar.metrics import RELMSE_EPS
+
+    mean = sums.mean()
+    acc = np.zeros_like(mean)
+    k = np.zeros(len(mean))
+    for b in range(p.splits):
+        nb = sums.n_half[:, b]
+        ok = (nb > 0) & (nb < sums.n)
+        half = np.divide(sums.s_half[:, b], nb[:, None], out=np.zeros_like(mean),
+                         where=ok[:, None])
+        acc += np.where(ok[:, None], (mean - half) ** 2, 0.0)
+        k += ok
+    d2 = np.divide(acc, k[:, None], out=np.zeros_like(acc), where=k[:, None] > 0)
+    if p.weighting == "relmse":
+        d2 = d2 / (mean ** 2 + RELMSE_EPS)
+    return np.where(k > 0, d2.sum(axis=1), 0.0)
+
+
+@pytest.mark.parametrize("per_pixel", [0.5, 3, 60])
+def test_pixel_error_kernel_matches_the_array_form(per_pixel):
+    """The per-pixel half-buffer error kernel gives the whole-array formula's errors bit for
+    bit, with empty, single-sample and full pixels, every weighting and split count."""
+    from kdpar.samplers.pixel_adaptive import PixelAdaptiveParams, pixel_error
+
+    rng = np.random.default_rng(int(per_pixel * 10))
+    w, h = 40, 30
+    n = int(per_pixel * w * h)
+    sums = PixelSums.empty(0, h, w)
+    sums.add(rng.integers(0, w * h, n), rng.integers(0, 64, n),
+             rng.random((n, 3)) ** rng.uniform(1, 8), None)
+    for weighting in ("relmse", "mse"):
+        for splits in (1, 3, 6):
+            p = PixelAdaptiveParams(type="pixel_adaptive", weighting=weighting,
+                                    splits=splits)
+            assert np.array_equal(pixel_error(sums, p), _pixel_error_arrays(sums, p))

@@ -64,6 +64,7 @@ import time
 from typing import Literal
 
 import numpy as np
+from numba import njit
 from pydantic import Field
 from scipy.ndimage import maximum_filter
 
@@ -113,20 +114,41 @@ def pixel_error(sums: PixelSums, p: PixelAdaptiveParams) -> np.ndarray:
         d2 = np.maximum(sums.s2 / n - mean ** 2, 0.0) / (n - 1)  # s^2 / n
         valid = sums.n >= 2
     else:
-        acc = np.zeros_like(mean)
-        k = np.zeros(len(mean))
-        for b in range(p.splits):
-            nb = sums.n_half[:, b]
-            ok = (nb > 0) & (nb < sums.n)
-            half = np.divide(sums.s_half[:, b], nb[:, None], out=np.zeros_like(mean),
-                             where=ok[:, None])
-            acc += np.where(ok[:, None], (mean - half) ** 2, 0.0)  # E = Var(I)
-            k += ok
-        d2 = np.divide(acc, k[:, None], out=np.zeros_like(acc), where=k[:, None] > 0)
-        valid = k > 0
+        out = np.empty(len(mean))
+        _half_buffer_error(sums.n, mean, sums.n_half, sums.s_half, p.splits,
+                           p.weighting == "relmse", RELMSE_EPS, out)
+        return out
     if p.weighting == "relmse":
         d2 = d2 / (mean ** 2 + RELMSE_EPS)  # relMSE's weight of a pixel
     return np.where(valid, d2.sum(axis=1), 0.0)
+
+
+@njit(cache=True)
+def _half_buffer_error(n, mean, n_half, s_half, splits, relmse, eps, out):
+    """Step 2 with half buffers, pixel by pixel: the mean over the ``splits`` half buffers
+    of (mean - half mean)^2 (E = Var(I)), per channel, optionally over mean^2 + eps, summed
+    over RGB; 0 where no half buffer is partial. (The same operations, in the same order,
+    as the array form it replaced: 0.4-0.8 s of whole-image passes at 1 M pixels.)"""
+    for i in range(n.shape[0]):
+        acc = np.zeros(3)
+        k = 0.0
+        for b in range(splits):
+            nb = n_half[i, b]
+            if nb > 0 and nb < n[i]:
+                for c in range(3):
+                    e = mean[i, c] - s_half[i, b, c] / nb
+                    acc[c] += e * e
+                k += 1.0
+        if k > 0.0:
+            total = 0.0
+            for c in range(3):
+                d2 = acc[c] / k
+                if relmse:
+                    d2 = d2 / (mean[i, c] * mean[i, c] + eps)   # relMSE's weight of a pixel
+                total += d2
+            out[i] = total
+        else:
+            out[i] = 0.0
 
 
 def funding_error(error: np.ndarray, n: np.ndarray, n0: int, width: int,

@@ -34,9 +34,12 @@ FIRST_DILATION = 5    # the first round's window, as pixel_adaptive's
 
 def prelude_tasks(tasks: list[Task]) -> list[Task]:
     """The prelude of a plan whose subspaces are ``tasks`` (their data as the final tasks
-    will need it, but for the base samples and the budgets)."""
-    return [Task(id=PRELUDE_ID + t.id, samples=int(t.data["base_count"])
-                 - len(t.data["points"]), data={**t.data, "subspace": t.id})
+    will need it, but for the base samples and the budgets). A prelude task's size is its
+    subspace's estimated base points (:func:`.prepare.prepare`): the schedule's order and
+    the progress line; the samples counted are those it evaluates."""
+    return [Task(id=PRELUDE_ID + t.id, samples=max(0, int(t.data["base_count"])
+                                                    - len(t.data["points"])),
+                 data={**t.data, "subspace": t.id})
             for t in tasks]
 
 

@@ -52,7 +52,8 @@ class Prepared:
     seconds: float
     sanitized: dict[str, int] = field(default_factory=dict)
     base: int = 0                    # b, base points per pixel (0: no base layer)
-    base_counts: np.ndarray | None = None   # base points inside each subspace
+    base_counts: np.ndarray | None = None   # base points inside each subspace (budgets:
+    #                                         base_pass: estimated by volume)
     prepare_ids: np.ndarray | None = None   # base id of each prepare sample (sample order)
     evaluations: int = 0                    # oracle evaluations of the prepare stage
 
@@ -96,7 +97,13 @@ def prepare(config: Config, oracle: Oracle) -> Prepared:
         _initial_darts(tree, oracle, config, n_i, want_aux, counts)
     leaves = tree.leaves()
     vols = np.prod(tree.a.hi[leaves] - tree.a.lo[leaves], axis=1)
-    if b > 0:
+    if b > 0 and p.budgets == "base_pass":
+        # the prelude evaluates every subspace's base points and replan takes eq. 9 from
+        # them: here an estimate by volume serves (the prelude tasks' sizes, for the
+        # schedule); counting them exactly meant generating all W H b base points in
+        # this process (1.1 s of serial work at 1024 x 1024, 8 spp)
+        initial = np.rint(vols * (b * w * h)).astype(np.int64)
+    elif b > 0:
         initial = _base_counts(tree, leaves, b, config.seed, w, h, d)
     else:
         initial = tree.a.nsamp[leaves].astype(np.int64)
