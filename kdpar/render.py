@@ -35,7 +35,7 @@ from kdpar.executors.base import Executor
 from kdpar.film import Film, combine
 from kdpar.io.atomic import atomic_group
 from kdpar.io.exr import write_exr
-from kdpar.io.images import read_image, write_png
+from kdpar.io.images import preload, read_image, write_png
 from kdpar.memory import children_peak_rss_mb, self_peak_rss_mb
 from kdpar.metrics import all_metrics
 from kdpar.oracle import ExactOracle, Oracle
@@ -218,6 +218,7 @@ def task_stage(executor: Executor, config: Config, plan: Plan, ckpt: Checkpoint 
 
     executor.on_progress = on_progress
     show()
+    preload()   # the write stage's imports, while this process waits for the tasks
     t0 = time.perf_counter()
     for res in executor.map(worker.run_task, config, todo):
         if ckpt is not None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -54,6 +55,24 @@ def read_image(path: str | Path) -> np.ndarray:
             spec.format.basetype in (oiio.UINT8, oiio.UINT16):
         rgb = srgb_decode(rgb)
     return rgb
+
+
+_preload: threading.Thread | None = None
+
+
+def preload() -> None:
+    """Start importing colour-science (and OpenImageIO) in a background thread: 1-1.4 s
+    here, which the write stage would otherwise spend after the render, serially. A
+    render calls it as its tasks start, while this process mostly waits for its workers;
+    a later import waits for the thread's (the module lock), so nothing else changes."""
+    global _preload
+    if _preload is None:
+        def work() -> None:
+            import colour  # noqa: F401
+            import OpenImageIO  # noqa: F401
+
+        _preload = threading.Thread(target=work, name="kdpar-preload", daemon=True)
+        _preload.start()
 
 
 def srgb_encode(linear: np.ndarray, exposure: float = 0.0) -> np.ndarray:
