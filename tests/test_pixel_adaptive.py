@@ -197,3 +197,44 @@ def test_pixel_error_kernel_matches_the_array_form(per_pixel):
             p = PixelAdaptiveParams(type="pixel_adaptive", weighting=weighting,
                                     splits=splits)
             assert np.array_equal(pixel_error(sums, p), _pixel_error_arrays(sums, p))
+
+
+def _add_with_bincounts(sums, flat, idx, rgb, depth):
+    """PixelSums.add in bincounts (the reference of its one-pass kernel)."""
+    m = sums.size
+    sums.n += np.bincount(flat, minlength=m)
+    for c in range(3):
+        sums.s[:, c] += np.bincount(flat, weights=rgb[:, c], minlength=m)
+        sums.s2[:, c] += np.bincount(flat, weights=rgb[:, c] ** 2, minlength=m)
+    for k in range(sums.n_half.shape[1]):
+        sel = ((idx >> k) & 1).astype(bool)
+        sums.n_half[:, k] += np.bincount(flat[sel], minlength=m)
+        for c in range(3):
+            sums.s_half[:, k, c] += np.bincount(flat[sel], weights=rgb[sel, c], minlength=m)
+    if depth is not None:
+        if sums.depth is None:
+            sums.depth, sums.depth_n = np.zeros(m), np.zeros(m, np.int64)
+        fin = np.isfinite(depth)
+        sums.depth += np.bincount(flat[fin], weights=depth[fin], minlength=m)
+        sums.depth_n += np.bincount(flat[fin], minlength=m)
+
+
+@pytest.mark.parametrize("with_depth", [False, True])
+def test_pixel_sums_kernel_matches_bincounts(with_depth):
+    """PixelSums.add's one-pass kernel gives the bincount sums bit for bit, batch after
+    batch (each batch summed first, then added in), with infinite depths left out."""
+    rng = np.random.default_rng(3)
+    a, b = PixelSums.empty(2, 7, 11), PixelSums.empty(2, 7, 11)
+    for _ in range(4):
+        n = int(rng.integers(1, 300))
+        flat = rng.integers(0, a.size, n)
+        idx = rng.integers(0, 64, n)
+        rgb = rng.random((n, 3)) ** 3 * 10
+        depth = np.where(rng.random(n) < 0.2, np.inf, rng.random(n)) if with_depth else None
+        a.add(flat, idx, rgb, depth)
+        _add_with_bincounts(b, flat, idx, rgb, depth)
+    for name in ("n", "s", "s2", "n_half", "s_half", "depth", "depth_n"):
+        x, y = getattr(a, name), getattr(b, name)
+        assert (x is None and y is None) or np.array_equal(x, y), name
+    with pytest.raises(ValueError, match="outside the window"):
+        a.add(np.array([a.size]), np.array([0]), np.ones((1, 3)), None)

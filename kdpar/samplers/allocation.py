@@ -12,9 +12,11 @@ function of the config.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from kdpar import sanitize
 from kdpar.config import Config
@@ -66,6 +68,28 @@ def proportional_counts(weights: np.ndarray, total: int,
 SPLITS = 6  # half buffers kept per pixel: split k holds the samples whose index has bit k set
 
 
+@njit(cache=True)
+def _batch_sums(flat, idx, rgb, depth, has_depth, n, s, s2, n_half, s_half, dsum, dn):
+    """One pass over a batch of samples into zeroed accumulators, in sample order (the sums
+    ``np.bincount`` forms: the 37 bincounts it replaced give the same values)."""
+    splits = n_half.shape[1]
+    for i in range(flat.shape[0]):
+        p = flat[i]
+        n[p] += 1
+        for c in range(3):
+            v = rgb[i, c]
+            s[p, c] += v
+            s2[p, c] += v * v
+        for k in range(splits):
+            if (idx[i] >> k) & 1:
+                n_half[p, k] += 1
+                for c in range(3):
+                    s_half[p, k, c] += rgb[i, c]
+        if has_depth and math.isfinite(depth[i]):
+            dsum[p] += depth[i]
+            dn[p] += 1
+
+
 @dataclass
 class PixelSums:
     """Accumulators of the pixels of rows ``y0..y1`` (flattened row-major, ``h * w``).
@@ -105,26 +129,31 @@ class PixelSums:
 
     def add(self, flat: np.ndarray, idx: np.ndarray, rgb: np.ndarray,
             depth: np.ndarray | None) -> None:
-        """Add samples of pixels ``flat`` (window indices) with sequence indices ``idx``."""
+        """Add samples of pixels ``flat`` (window indices) with sequence indices ``idx``:
+        this batch's sums are formed first (sample order), then added in."""
         m = self.size
-        self.n += np.bincount(flat, minlength=m)
-        for c in range(3):
-            self.s[:, c] += np.bincount(flat, weights=rgb[:, c], minlength=m)
-            self.s2[:, c] += np.bincount(flat, weights=rgb[:, c] ** 2, minlength=m)
-        for k in range(self.n_half.shape[1]):
-            sel = ((idx >> k) & 1).astype(bool)
-            if not sel.any():
-                continue
-            self.n_half[:, k] += np.bincount(flat[sel], minlength=m)
-            for c in range(3):
-                self.s_half[:, k, c] += np.bincount(flat[sel], weights=rgb[sel, c],
-                                                    minlength=m)
-        if depth is not None:
+        flat = np.asarray(flat, np.int64)
+        if len(flat) and (flat.min() < 0 or flat.max() >= m):
+            raise ValueError(f"pixel index outside the window of {m} pixels")
+        has_depth = depth is not None
+        part = PixelSums.empty(self.y0, self.y1, self.width, self.n_half.shape[1])
+        part.depth, part.depth_n = np.zeros(m if has_depth else 0), \
+            np.zeros(m if has_depth else 0, np.int64)
+        _batch_sums(flat, np.asarray(idx, np.int64),
+                    np.asarray(rgb, np.float64),
+                    np.asarray(depth, np.float64) if has_depth else np.zeros(0), has_depth,
+                    part.n, part.s, part.s2, part.n_half, part.s_half, part.depth,
+                    part.depth_n)
+        self.n += part.n
+        self.s += part.s
+        self.s2 += part.s2
+        self.n_half += part.n_half
+        self.s_half += part.s_half
+        if has_depth:
             if self.depth is None:
                 self.depth, self.depth_n = np.zeros(m), np.zeros(m, np.int64)
-            fin = np.isfinite(depth)
-            self.depth += np.bincount(flat[fin], weights=depth[fin], minlength=m)
-            self.depth_n += np.bincount(flat[fin], minlength=m)
+            self.depth += part.depth
+            self.depth_n += part.depth_n
 
     def evaluate(self, config: Config, oracle: Oracle, flat: np.ndarray, idx: np.ndarray,
                  points: np.ndarray, counts: dict[str, int], log: SampleLog | None = None
