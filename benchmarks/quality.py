@@ -15,7 +15,7 @@ breakdown says where the extra error sits (edge / dark / flat pixels of the refe
         [--set sampler.stages=4] [--jobs 2] [--out docs/quality.md | --print]
 
 Renders run serially, ``--jobs`` at a time: the times (us per sample) are measured under
-that load and are only indicative; ``farm-bench`` measures time.
+that load and are only indicative (time is measured by the timing benchmarks).
 """
 
 from __future__ import annotations

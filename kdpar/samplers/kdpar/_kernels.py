@@ -314,6 +314,25 @@ def insert_points(t, cap, first, count):
 
 
 @njit(cache=True)
+def insert_points_in(t, cap, first, order, start):
+    """:func:`insert_points` of samples ``first + order[start:]``, in that order; returns
+    the position in ``order`` reached (``len(order)``, or earlier: a full row)."""
+    width = t.slots.shape[1]
+    for i in range(start, order.shape[0]):
+        s = first + order[i]
+        node = _descend(t, t.pts[s], 0)
+        if t.nsamp[node] >= width:
+            t.cnt[0].dirty = 0
+            return i
+        t.slots[node, t.nsamp[node]] = s
+        t.nsamp[node] += 1
+        if t.nsamp[node] > cap:
+            _split_median(t, t.scale, node)
+    t.cnt[0].dirty = 0
+    return order.shape[0]
+
+
+@njit(cache=True)
 def split_at(t, node, dim, v):
     """Split leaf ``node`` at the plane ``x[dim] = v`` (a subspace face)."""
     return _do_split(t, node, dim, v)

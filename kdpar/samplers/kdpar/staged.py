@@ -84,6 +84,14 @@ def stage_budgets(total: int, stages: int) -> list[int]:
     return [int(v) for v in largest_remainder(np.ones(max(stages, 1)), total)]
 
 
+def spread_order(n: int) -> np.ndarray:
+    """A permutation of ``range(n)`` in van der Corput order (bit-reversed index): any
+    prefix is spread over the whole sequence."""
+    from kdpar.samplers.sobol import reverse_bits
+
+    return np.argsort(reverse_bits(np.arange(n, dtype=np.uint32)), kind="stable")
+
+
 def own_base_points(task: Task, w: int, h: int, d: int, seed: int
                     ) -> tuple[np.ndarray, np.ndarray]:
     """The base points inside the subspace box that the prepare stage did not evaluate, and
@@ -177,8 +185,13 @@ def refine_staged(config: Config, task: Task, oracle: Oracle) -> Staged:
                                data.get("aux"))
         tree.a.seq[idx] = np.asarray(data["prepare_seq"])
     if "base_pts" in data:                    # the base pass evaluated the base layer
+        # inserted in van der Corput order, not pixel by pixel (stored pixel by pixel, as
+        # the sums over a pixel's samples run): a leaf splits at the median of samples
+        # spread over it, so the tree stays about log2(N / U) deep (row-major inserts made
+        # chains: depth 202 for 260 k samples, 0.38 us per insert)
         idx = tree.add_samples(np.asarray(data["base_pts"]), REAL,
-                               np.asarray(data["base_rgb"]), data.get("base_aux"))
+                               np.asarray(data["base_rgb"]), data.get("base_aux"),
+                               order=spread_order(len(data["base_pts"])))
         tree.a.seq[idx] = np.asarray(data["base_seq"])
         own, own_seq = np.zeros((0, d)), np.zeros(0, np.int64)
     else:

@@ -110,8 +110,11 @@ class Tree:
 
     # -- operations ------------------------------------------------------------------------
     def add_samples(self, pts: np.ndarray, kind: int, rgb: np.ndarray | None = None,
-                    aux: np.ndarray | None = None) -> np.ndarray:
-        """Store samples and insert them into their leaves; returns their indices."""
+                    aux: np.ndarray | None = None, order: np.ndarray | None = None
+                    ) -> np.ndarray:
+        """Store samples and insert them into their leaves; returns their indices. They
+        are stored in the order given and inserted in ``order`` (a permutation of
+        ``range(len(pts))``; default: as given), which decides the splits."""
         n = len(pts)
         # a split takes a leaf over U and leaves each child >= U / 2 samples: n inserts
         # make at most 2 n / (U / 2) + 2 nodes
@@ -127,6 +130,14 @@ class Tree:
         if aux is not None:
             a.aux[s0:s0 + n] = aux
         a.cnt["samples"] = s0 + n
+        if order is not None:
+            order = np.asarray(order, np.int64)
+            i = 0
+            while i < n:
+                i = int(K.insert_points_in(self.a, self.capacity, s0, order, i))
+                if i < n:
+                    self._widen_slots()
+            return idx
         s = s0
         while s < s0 + n:
             s = int(K.insert_points(self.a, self.capacity, s, s0 + n - s))
