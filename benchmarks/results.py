@@ -138,8 +138,8 @@ def fig6(args) -> list[str]:
              "3.1x less memory).", "",
              "| scene | size | spp | N_T | kdpar wall s | mdas wall s | time ratio | "
              "kdpar peak MB | mdas peak MB | memory ratio | relMSE ratio | mdas B/sample | "
-             "mdas refine us/sample | kdpar refine us/sample (1 worker) |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "kdpar B/sample | mdas refine us/sample | kdpar refine us/sample (1 worker) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for name, size, spp in rows:
         base = [("image.width", size), ("image.height", size), ("samples.spp", spp)]
         kd = [*base, ("sampler.type", "kdpar"), *POOL]
@@ -166,14 +166,19 @@ def fig6(args) -> list[str]:
             f"| {name} | {size} | {spp} | {n_t} | {med(p['wall_a'])} | {med(p['wall_b'])} | "
             f"{med(p['time_ratio'])} | {med(p['rss_a'])} | {med(p['rss_b'])} | "
             f"{med(p['rss_ratio'])} | {ratio:.3f} [{min(per_seed):.3f}-{max(per_seed):.3f}] | "
-            f"{ms['bytes_per_sample']:.0f} | {md_refine:.1f} ({ms['refine_us_per_sample']:.1f} "
+            f"{ms['bytes_per_sample']:.0f} ({ms['tree_bytes_per_sample']:.0f} tree) | "
+            f"{kd_serial['tree_bytes_per_sample']:.0f} tree, "
+            f"{kd_serial['tree_bytes_max'] / 2**20:.0f} MiB the largest | "
+            f"{md_refine:.1f} ({ms['refine_us_per_sample']:.1f} "
             f"without the oracle) | {kd_refine:.1f} |")
         print(lines[-1], flush=True)
     lines += ["", "Refine time per sample includes the oracle (mdas without it in brackets), "
               "from the serial renders of the relMSE sweep (one warm process); kdpar's is "
-              "`stages_s.refine` over N_T - N_I. "
-              "kdpar reports no data bytes per sample yet; its whole-tree peak RSS is in the "
-              "table.", ""]
+              "`stages_s.refine` over N_T - N_I. Bytes per sample: mdas's tree and "
+              "reconstruction arrays (its tree alone in brackets) over N_T; kdpar's sub "
+              "kd-trees' arrays over N_T as if all were held at once (stats.json "
+              "`tree_bytes_per_sample`; a worker holds one subspace at a time, the largest "
+              "`tree_bytes_max`).", ""]
     return lines
 
 

@@ -46,6 +46,10 @@ def test_exact_sample_count(root, path, w, h, spp):
     assert s["sampler_stats"]["darts"] == 0
     assert s["sampler_stats"]["min_distance_ratio"] is None
     assert s["sampler_stats"]["fallback_share"] is None
+    # the sub kd-trees' bytes: at least their sample arrays (D + 3 doubles a sample)
+    ss = s["sampler_stats"]
+    assert ss["tree_bytes_per_sample"] >= 8 * (len(s["dimensions"]) + 3)
+    assert 0 < ss["tree_bytes_max"] <= ss["tree_bytes_per_sample"] * c.total_samples + 1
     assert np.isfinite(r.image).all()
 
 

@@ -195,7 +195,7 @@ class KdparSampler:
             real = int(len(task.data.get("points", ())) + len(task.data.get("base_pts", ()))
                        + st_ref.evaluations)
             stats = {**st, "fake_samples": 0, "rejected_candidates": 0, "fallback_darts": 0,
-                     "darts": 0,
+                     "darts": 0, "tree_bytes": st_ref.tree.nbytes(),
                      "refine_s": t1 - t0, "reconstruct_s": t2 - t1, "real_samples": real}
             return TaskResult(id=task.id, window=window, channels=channels, samples=real,
                               evaluations=st_ref.evaluations, seconds=t2 - t0, stats=stats,
@@ -215,6 +215,7 @@ class KdparSampler:
         stats = {**st, "fake_samples": ref.fake,
                  "rejected_candidates": ref.tree.count("rejected"),
                  "fallback_darts": ref.tree.count("fallback"), "darts": ref.tree.darts,
+                 "tree_bytes": ref.tree.nbytes(),
                  "min_distance_ratio": _finite_or_none(ref.tree.min_distance_ratio),
                  "refine_s": t1 - t0, "reconstruct_s": t2 - t1, "real_samples": real}
         return TaskResult(id=task.id, window=window, channels=channels, samples=real,
@@ -235,6 +236,11 @@ class KdparSampler:
             + s.get("prepare_rejected_candidates", 0),
             "fallback_darts": total("fallback_darts") + s.get("prepare_fallback_darts", 0),
             "darts": total("darts") + s.get("prepare_darts", 0),
+            # the sub kd-trees' arrays (allocated, not only used) over N_T, as if every
+            # subspace were held at once (a worker holds one at a time), and the largest
+            "tree_bytes_per_sample": total("tree_bytes") / max(1, total("real_samples")),
+            "tree_bytes_max": max((int(r.stats.get("tree_bytes", 0)) for r in results),
+                                  default=0),
             "outliers_removed": total("outliers_removed"),
             "leaves": total("leaves"),
             "max_depth": max((r.stats.get("max_depth", 0) for r in results), default=0),

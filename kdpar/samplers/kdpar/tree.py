@@ -157,6 +157,10 @@ class Tree:
         self.reserve(0, 2)
         return int(K.split_at(self.a, node, dim, value))
 
+    def nbytes(self) -> int:
+        """Bytes of the tree's arrays (their allocated capacity)."""
+        return int(sum(v.nbytes for v in self.a if isinstance(v, np.ndarray)))
+
     def leaves(self, band: bool | None = False) -> np.ndarray:
         """Indices of the leaves (``band``: False inner only, True band only, None all)."""
         n = self.n_nodes
