@@ -185,13 +185,18 @@ def refine_staged(config: Config, task: Task, oracle: Oracle) -> Staged:
                                data.get("aux"))
         tree.a.seq[idx] = np.asarray(data["prepare_seq"])
     if "base_pts" in data:                    # the base pass evaluated the base layer
-        # inserted in van der Corput order, not pixel by pixel (stored pixel by pixel, as
-        # the sums over a pixel's samples run): a leaf splits at the median of samples
-        # spread over it, so the tree stays about log2(N / U) deep (row-major inserts made
-        # chains: depth 202 for 260 k samples, 0.38 us per insert)
+        # in 2-D inserted in van der Corput order, not pixel by pixel (stored pixel by
+        # pixel, as the sums over a pixel's samples run): a leaf splits at the median of
+        # samples spread over it, so the tree stays about log2(N / U) deep (row-major
+        # inserts made chains: depth 202 for 260 k samples, 0.38 us per insert; refine
+        # 0.96 -> 0.71 us a sample at 512 x 512, 16 spp). Not above 2-D: there the
+        # balanced tree splits the non-image dimensions early, every pixel column meets
+        # more nodes, and the darts' warp costs more than the inserts save (soft_shadow
+        # 512 x 512: refine 0.98 -> 1.24 us a sample, in process, same run)
         idx = tree.add_samples(np.asarray(data["base_pts"]), REAL,
                                np.asarray(data["base_rgb"]), data.get("base_aux"),
-                               order=spread_order(len(data["base_pts"])))
+                               order=spread_order(len(data["base_pts"])) if d == 2
+                               else None)
         tree.a.seq[idx] = np.asarray(data["base_seq"])
         own, own_seq = np.zeros((0, d)), np.zeros(0, np.int64)
     else:
