@@ -106,8 +106,9 @@ def _worker_main(conn) -> None:
 
 
 def _warm(config: Config, plugins: dict[str, dict[str, str]]) -> None:
-    """Build this worker's oracle and evaluate one point, so that imports and jitted
-    kernels are loaded before the first task (oracles are pure: nothing else changes)."""
+    """Build this worker's oracle and evaluate one point, and run the sampler on a tiny
+    stand-in render (:mod:`kdpar.warm`), so that imports and jitted kernels are loaded
+    before the first task (oracles and samplers are pure: nothing else changes)."""
     try:
         import numpy as np
 
@@ -115,8 +116,11 @@ def _warm(config: Config, plugins: dict[str, dict[str, str]]) -> None:
 
         registry.adopt(plugins)
 
-        oracle, _ = worker.worker_objects(config)
+        oracle, sampler = worker.worker_objects(config)
         oracle.evaluate(np.full((1, len(oracle.dimensions)), 0.5))
+        from kdpar.warm import warm_sampler
+
+        warm_sampler(config, sampler, oracle)   # its kernels, before the first task
     except Exception:  # the first task meets it again, and reports it with retries
         pass
 

@@ -1,0 +1,59 @@
+"""A worker's warm-up of its sampler: the numba kernels a task calls, loaded from numba's
+cache while the main process plans (issue 13: a worker's first task paid them).
+
+The sampler runs a tiny render (8 x 8 pixels) of the same config through its plan, its
+prelude and replan when it has them, and its tasks, against a stand-in oracle with the real
+one's dimensions, outputs and camera: the kernels meet the same argument types, and no
+external program (POV-Ray, Blender) is called. Samplers are pure, so nothing the render
+computes afterwards changes.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from kdpar.config import Config
+from kdpar.oracle import Oracle, OracleResult
+
+SIZE = 8
+SPP = 16     # at most: the kernels' argument types do not depend on spp
+
+
+class StandIn:
+    """An oracle with ``oracle``'s dimensions, outputs and camera and a smooth, varying
+    closed form (so that the sampler's error and outlier paths are taken)."""
+
+    def __init__(self, oracle: Oracle):
+        self.dimensions = tuple(oracle.dimensions)
+        self.provides_aux = bool(oracle.provides_aux)
+        camera = getattr(oracle, "camera_info", None)
+        if camera is not None:
+            self.camera_info = camera
+
+    def evaluate(self, points: np.ndarray, want_aux: bool = False) -> OracleResult:
+        v = 0.5 + 0.5 * np.sin(7.0 * points.sum(axis=1))
+        rgb = np.repeat(v[:, None], 3, axis=1)
+        if not (want_aux and self.provides_aux):
+            return OracleResult(rgb)
+        return OracleResult(rgb, np.full(len(points), 2.0), np.zeros((len(points), 3)))
+
+    def referenced_files(self) -> list:
+        return []
+
+    def close(self) -> None:
+        pass
+
+
+def warm_sampler(config: Config, sampler, oracle: Oracle) -> None:
+    """Run ``sampler`` on an 8 x 8 copy of ``config`` (at most 16 spp) against
+    :class:`StandIn`."""
+    tiny = config.replace(
+        image=config.image.model_copy(update={"width": SIZE, "height": SIZE}),
+        samples=config.samples.model_copy(update={"spp": min(config.samples.spp, SPP)}))
+    stand_in = StandIn(oracle)
+    plan = sampler.plan(tiny, stand_in)
+    if plan.prelude:
+        done = [sampler.run_task(tiny, t, stand_in) for t in plan.prelude]
+        plan = sampler.replan(tiny, stand_in, plan, done)
+    for task in plan.tasks:
+        sampler.run_task(tiny, task, stand_in)
