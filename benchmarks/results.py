@@ -50,6 +50,7 @@ IMAGES = ROOT / "docs" / "images" / "results"
 KDPAR = [str(ROOT / ".venv" / "bin" / "kdpar")]
 POOL = [("executor.type", "process"), ("executor.workers", 2)]
 SCENES8 = {"three_balls": 8, "billiards": 4, "street": 16}
+FIG9_MC = 16384
 MOTION_DEFOCUS = {"three_balls", "billiards", "street"}  # every Fig. 8 scene has one
 
 
@@ -257,12 +258,18 @@ def fig9(args) -> list[str]:
     import matplotlib.pyplot as plt
 
     size = 64 if args.quick else 128
-    base = [("image.width", size), ("image.height", size), ("samples.spp", 4)]
+    # the paper's algorithm (Fig. 9 measures its eq. 1 and its Poisson darts: the default
+    # preset's Sobol darts reject nothing), with M_c lowered so that eq. 1 asks for several
+    # subspaces at this size, as the paper's renders did against its M_c
+    base = [("image.width", size), ("image.height", size), ("samples.spp", 4),
+            ("sampler.preset", "paper"), ("sampler.M_c", FIG9_MC)]
     omegas = [0.25, 1.0] if args.quick else [0.1, 0.25, 0.5, 0.75, 1.0]
     rhos = [0.5, 0.75] if args.quick else [0.5, 0.55, 0.6, 0.65, 0.7, 0.75]
     runs = 1 if args.quick else 3
     lines = ["## Fig. 9: omega and rho (dragon_dof)", "",
-             f"dragon_dof at {size} x {size}, 4 spp. omega: kdpar on 2 workers, whole-tree "
+             f"dragon_dof at {size} x {size}, 4 spp, kdpar `preset: paper` with `M_c` "
+             f"{FIG9_MC} (eq. 1's capacity lowered so that it asks for several subspaces "
+             f"at this size). omega: kdpar on 2 workers, whole-tree "
              f"peak RSS median [min-max] of {runs} `kdpar render` processes, and N_Delta. rho: "
              f"rejected darts (stats `rejected_candidates`, mean over seeds) and relMSE mean "
              f"[min-max] over seeds 0-{args.seeds - 1}.", "",
