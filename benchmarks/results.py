@@ -50,6 +50,7 @@ IMAGES = ROOT / "docs" / "images" / "results"
 KDPAR = [str(ROOT / ".venv" / "bin" / "kdpar")]
 POOL = [("executor.type", "process"), ("executor.workers", 2)]
 SCENES8 = {"three_balls": 8, "billiards": 4, "street": 16}
+FIG9_MC = 16384
 MOTION_DEFOCUS = {"three_balls", "billiards", "street"}  # every Fig. 8 scene has one
 
 
@@ -138,8 +139,8 @@ def fig6(args) -> list[str]:
              "3.1x less memory).", "",
              "| scene | size | spp | N_T | kdpar wall s | mdas wall s | time ratio | "
              "kdpar peak MB | mdas peak MB | memory ratio | relMSE ratio | mdas B/sample | "
-             "mdas refine us/sample | kdpar refine us/sample (1 worker) |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "kdpar B/sample | mdas refine us/sample | kdpar refine us/sample (1 worker) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for name, size, spp in rows:
         base = [("image.width", size), ("image.height", size), ("samples.spp", spp)]
         kd = [*base, ("sampler.type", "kdpar"), *POOL]
@@ -166,14 +167,19 @@ def fig6(args) -> list[str]:
             f"| {name} | {size} | {spp} | {n_t} | {med(p['wall_a'])} | {med(p['wall_b'])} | "
             f"{med(p['time_ratio'])} | {med(p['rss_a'])} | {med(p['rss_b'])} | "
             f"{med(p['rss_ratio'])} | {ratio:.3f} [{min(per_seed):.3f}-{max(per_seed):.3f}] | "
-            f"{ms['bytes_per_sample']:.0f} | {md_refine:.1f} ({ms['refine_us_per_sample']:.1f} "
+            f"{ms['bytes_per_sample']:.0f} ({ms['tree_bytes_per_sample']:.0f} tree) | "
+            f"{kd_serial['tree_bytes_per_sample']:.0f} tree, "
+            f"{kd_serial['tree_bytes_max'] / 2**20:.0f} MiB the largest | "
+            f"{md_refine:.1f} ({ms['refine_us_per_sample']:.1f} "
             f"without the oracle) | {kd_refine:.1f} |")
         print(lines[-1], flush=True)
     lines += ["", "Refine time per sample includes the oracle (mdas without it in brackets), "
               "from the serial renders of the relMSE sweep (one warm process); kdpar's is "
-              "`stages_s.refine` over N_T - N_I. "
-              "kdpar reports no data bytes per sample yet; its whole-tree peak RSS is in the "
-              "table.", ""]
+              "`stages_s.refine` over N_T - N_I. Bytes per sample: mdas's tree and "
+              "reconstruction arrays (its tree alone in brackets) over N_T; kdpar's sub "
+              "kd-trees' arrays over N_T as if all were held at once (stats.json "
+              "`tree_bytes_per_sample`; a worker holds one subspace at a time, the largest "
+              "`tree_bytes_max`).", ""]
     return lines
 
 
@@ -252,12 +258,18 @@ def fig9(args) -> list[str]:
     import matplotlib.pyplot as plt
 
     size = 64 if args.quick else 128
-    base = [("image.width", size), ("image.height", size), ("samples.spp", 4)]
+    # the paper's algorithm (Fig. 9 measures its eq. 1 and its Poisson darts: the default
+    # preset's Sobol darts reject nothing), with M_c lowered so that eq. 1 asks for several
+    # subspaces at this size, as the paper's renders did against its M_c
+    base = [("image.width", size), ("image.height", size), ("samples.spp", 4),
+            ("sampler.preset", "paper"), ("sampler.M_c", FIG9_MC)]
     omegas = [0.25, 1.0] if args.quick else [0.1, 0.25, 0.5, 0.75, 1.0]
     rhos = [0.5, 0.75] if args.quick else [0.5, 0.55, 0.6, 0.65, 0.7, 0.75]
     runs = 1 if args.quick else 3
     lines = ["## Fig. 9: omega and rho (dragon_dof)", "",
-             f"dragon_dof at {size} x {size}, 4 spp. omega: kdpar on 2 workers, whole-tree "
+             f"dragon_dof at {size} x {size}, 4 spp, kdpar `preset: paper` with `M_c` "
+             f"{FIG9_MC} (eq. 1's capacity lowered so that it asks for several subspaces "
+             f"at this size). omega: kdpar on 2 workers, whole-tree "
              f"peak RSS median [min-max] of {runs} `kdpar render` processes, and N_Delta. rho: "
              f"rejected darts (stats `rejected_candidates`, mean over seeds) and relMSE mean "
              f"[min-max] over seeds 0-{args.seeds - 1}.", "",

@@ -30,6 +30,7 @@ from kdpar.samplers.kdpar.poisson import log_poisson_radius
 from kdpar.samplers.splitmix import rand as _rand
 
 STACK = 512
+NEIGHBOURS = 4096   # samples a best-candidate dart gathers at most (else: a tree search)
 
 
 @njit(cache=True)
@@ -179,6 +180,48 @@ def _split_median(t, scale, node):
         elif a < v < b:
             return _do_split(t, node, dim, v)
         lens[dim] = -1.0
+    return _split_nearest_gap(t, scale, node, vals)
+
+
+@njit(cache=True)
+def _split_nearest_gap(t, scale, node, vals):
+    """The median coincides along every dimension (duplicate coordinates): split the longest
+    free (unsnapped) dimension at the gap between distinct values nearest the median, so
+    that coincident samples leave the rest; -1 if the samples coincide along every free
+    dimension (and share a grid cell along the snapped ones: no plane separates them)."""
+    d = t.lo.shape[1]
+    n = t.nsamp[node]
+    lens = (t.hi[node] - t.lo[node]) * scale
+    for _ in range(d):
+        dim = 0
+        for j in range(1, d):
+            if lens[j] > lens[dim]:
+                dim = j
+        if lens[dim] < 0.0:
+            break
+        lens[dim] = -1.0
+        if t.snap[dim] > 0.0:
+            continue                             # _split_median tried every grid plane
+        for q in range(n):
+            x = t.pts[t.slots[node, q], dim]
+            i = q
+            while i > 0 and vals[i - 1] > x:
+                vals[i] = vals[i - 1]
+                i -= 1
+            vals[i] = x
+        k = n // 2
+        best = -1
+        for i in range(1, n):
+            if vals[i - 1] < vals[i] and (best < 0 or abs(i - k) < abs(best - k)):
+                best = i
+        if best < 0:
+            continue
+        a = vals[best - 1]
+        b = vals[best]
+        v = 0.5 * (a + b)
+        if not a < v < b:
+            v = b                                # adjacent floats: a goes left, b right
+        return _do_split(t, node, dim, v)
     return -1
 
 
@@ -248,9 +291,17 @@ def _add_sample(t, node, s, cap):
 
 @njit(cache=True)
 def insert_points(t, cap, first, count):
-    """Insert stored samples ``first .. first+count`` into their leaves (splitting)."""
+    """Insert stored samples ``first .. first+count`` into their leaves (splitting).
+
+    Returns the first sample not inserted: ``first + count``, or earlier when a leaf whose
+    samples no plane separates has filled its row of ``slots`` (the caller widens it and
+    resumes there)."""
+    width = t.slots.shape[1]
     for s in range(first, first + count):
         node = _descend(t, t.pts[s], 0)
+        if t.nsamp[node] >= width:
+            t.cnt[0].dirty = 0
+            return s
         # _add_sample written out, without its touched-leaf record (callers recompute every
         # leaf after a bulk insert): a call per sample passes the whole tree tuple by value
         # (measured 0.35 us a sample)
@@ -259,6 +310,26 @@ def insert_points(t, cap, first, count):
         if t.nsamp[node] > cap:
             _split_median(t, t.scale, node)
     t.cnt[0].dirty = 0
+    return first + count
+
+
+@njit(cache=True)
+def insert_points_in(t, cap, first, order, start):
+    """:func:`insert_points` of samples ``first + order[start:]``, in that order; returns
+    the position in ``order`` reached (``len(order)``, or earlier: a full row)."""
+    width = t.slots.shape[1]
+    for i in range(start, order.shape[0]):
+        s = first + order[i]
+        node = _descend(t, t.pts[s], 0)
+        if t.nsamp[node] >= width:
+            t.cnt[0].dirty = 0
+            return i
+        t.slots[node, t.nsamp[node]] = s
+        t.nsamp[node] += 1
+        if t.nsamp[node] > cap:
+            _split_median(t, t.scale, node)
+    t.cnt[0].dirty = 0
+    return order.shape[0]
 
 
 @njit(cache=True)
@@ -270,7 +341,8 @@ def split_at(t, node, dim, v):
 @njit(cache=True)
 def _min_dist(t, cand, r, u, c_aniso, stop, stack):
     """Smallest (anisotropic) metric distance from ``cand`` to a stored sample, searched only
-    within ``r`` (``r`` if none is closer); returns early below ``stop``."""
+    within ``r`` (``r`` if none is closer) and, once one is found, within the best so far;
+    returns early below ``stop``."""
     d = t.pts.shape[1]
     scale = t.scale
     best = r
@@ -314,14 +386,19 @@ def _min_dist(t, cand, r, u, c_aniso, stop, stack):
                 best = math.sqrt(max(d2, 0.0))
                 if best < stop:
                     return best
+                # prune with the best distance so far, not r: nothing farther can win
+                r2 = best * best / (1.0 - c_aniso) if c_aniso < 1.0 else math.inf
     return best
 
 
 @njit(cache=True)
-def _dart(t, p, blo, bhi, r, aniso_vec, state, cand, best, u, stack):
-    """Throw one dart into the box ``blo..bhi`` with radius ``r`` (eq. 2-4); the best of
-    ``tries`` candidates when all fail. Returns (passed, c_aniso); ``u`` holds the unit
-    anisotropic direction (the metric is ``|e|^2 - c_aniso (e . u)^2``)."""
+def _dart(t, p, blo, bhi, r, aniso_vec, state, cand, best, u, stack, nbr):
+    """Throw one dart into the box ``blo..bhi`` with radius ``r`` (eq. 2-4). ``poisson``:
+    candidates until one is at least ``r`` from every sample, the best of ``tries`` when
+    all fail; ``best_candidate``: the farthest of ``tries`` candidates (:func:`_best_of`).
+    Returns (passed, c_aniso, distance): ``u`` holds the unit anisotropic direction (the
+    metric is ``|e|^2 - c_aniso (e . u)^2``), distance is the dart's distance to its
+    nearest sample (``r`` for a passing Poisson dart: searched within ``r`` only)."""
     d = t.pts.shape[1]
     anorm = 0.0
     for j in range(d):
@@ -336,23 +413,124 @@ def _dart(t, p, blo, bhi, r, aniso_vec, state, cand, best, u, stack):
     else:
         for j in range(d):
             u[j] = 0.0
+    if p.best_candidate:
+        return _best_of(t, p, blo, bhi, r, u, c_aniso, state, cand, best, stack, nbr)
     bestd = -1.0
     for _ in range(max(p.tries, 1)):
-        for j in range(d):
-            x = blo[j] + _rand(state) * (bhi[j] - blo[j])
-            if x >= bhi[j]:                      # rounding: stay inside [lo, hi)
-                x = blo[j] + 0.5 * (bhi[j] - blo[j])
-            cand[j] = x
+        _candidate(blo, bhi, state, cand)
         dm = _min_dist(t, cand, r, u, c_aniso, max(bestd, 0.0), stack)
         if dm >= r:
-            return True, c_aniso
+            return True, c_aniso, r
         t.cnt[0].rejected += 1
         if dm > bestd:
             bestd = dm
             best[:] = cand[:]
     cand[:] = best[:]
     t.cnt[0].fallback += 1
-    return False, c_aniso
+    return False, c_aniso, bestd
+
+
+@njit(cache=True, inline="always")
+def _candidate(blo, bhi, state, cand):
+    """A uniform point of the box ``blo..bhi``."""
+    for j in range(cand.shape[0]):
+        x = blo[j] + _rand(state) * (bhi[j] - blo[j])
+        if x >= bhi[j]:                          # rounding: stay inside [lo, hi)
+            x = blo[j] + 0.5 * (bhi[j] - blo[j])
+        cand[j] = x
+
+
+@njit(cache=True)
+def _gather(t, blo, bhi, reach2, stack, nbr):
+    """The samples of the leaves within Euclidean (metric-scaled) ``sqrt(reach2)`` of the
+    box ``blo..bhi``, into ``nbr``; returns their number, or -1 when they do not fit."""
+    d = t.pts.shape[1]
+    scale = t.scale
+    m = 0
+    top = 1
+    stack[0] = 0
+    while top > 0:
+        top -= 1
+        node = stack[top]
+        gap = 0.0
+        for j in range(d):
+            if t.hi[node, j] < blo[j]:
+                g = (blo[j] - t.hi[node, j]) * scale[j]
+                gap += g * g
+            elif t.lo[node, j] > bhi[j]:
+                g = (t.lo[node, j] - bhi[j]) * scale[j]
+                gap += g * g
+        if gap >= reach2:
+            continue
+        if t.split_dim[node] >= 0:
+            if top + 2 > stack.shape[0]:
+                return -1
+            stack[top] = t.left[node]
+            stack[top + 1] = t.left[node] + 1
+            top += 2
+            continue
+        if m + t.nsamp[node] > nbr.shape[0]:
+            return -1
+        for q in range(t.nsamp[node]):
+            nbr[m] = t.slots[node, q]
+            m += 1
+    return m
+
+
+@njit(cache=True)
+def _nearest_of(t, nbr, m, cand, r, u, c_aniso, stop):
+    """:func:`_min_dist` over the gathered samples ``nbr[:m]`` instead of the tree."""
+    d = t.pts.shape[1]
+    scale = t.scale
+    best = r
+    for i in range(m):
+        s = nbr[i]
+        d2 = 0.0
+        proj = 0.0
+        for j in range(d):
+            e = (t.pts[s, j] - cand[j]) * scale[j]
+            d2 += e * e
+            proj += e * u[j]
+        if c_aniso > 0.0:
+            d2 -= c_aniso * proj * proj         # §5.3: closer along the anisotropic vector
+        if d2 < best * best:
+            best = math.sqrt(max(d2, 0.0))
+            if best < stop:
+                return best
+    return best
+
+
+@njit(cache=True)
+def _best_of(t, p, blo, bhi, r, u, c_aniso, state, cand, best, stack, nbr):
+    """Best-candidate dart (Mitchell 1991, as MDAS throws them): the samples within
+    ``2 r`` (metric) of the box are gathered once, then ``tries`` candidates are scored
+    against that small array and the farthest (distances capped at ``2 r``, the first of
+    equals) is kept; no rejection loop. ``rejected`` counts candidates closer than ``r``,
+    ``fallback`` darts whose best is. A neighbourhood too large for ``nbr`` is searched in
+    the tree per candidate instead. (Gathering for the Poisson darts too was measured 4.5x
+    slower on billiards at 128 x 128: a passing candidate often comes first, and the
+    box-to-box gather prunes less than a point search.)"""
+    cap = 2.0 * r
+    m = _gather(t, blo, bhi, cap * cap / (1.0 - c_aniso) if c_aniso < 1.0 else math.inf,
+                stack, nbr)
+    bestd = -1.0
+    for _ in range(max(p.tries, 1)):
+        _candidate(blo, bhi, state, cand)
+        # a candidate below both r and the best so far is rejected and cannot win
+        stop = min(r, bestd)
+        if m < 0:
+            dm = _min_dist(t, cand, cap, u, c_aniso, stop, stack)
+        else:
+            dm = _nearest_of(t, nbr, m, cand, cap, u, c_aniso, stop)
+        if dm < r:
+            t.cnt[0].rejected += 1
+        if dm > bestd:
+            bestd = dm
+            best[:] = cand[:]
+    cand[:] = best[:]
+    if bestd < r:
+        t.cnt[0].fallback += 1
+    return bestd >= r, c_aniso, bestd
 
 
 @njit(cache=True)
@@ -364,27 +542,34 @@ def _log_metric_volume(t, node):
 
 
 @njit(cache=True)
-def throw_darts(t, p, nb, seed, out_idx, rec):
+def throw_darts(t, p, nb, state, out_idx, rec):
     """One round of §5 with batch size ``nb``: returns the number of darts thrown; their
-    sample indices are ``out_idx[:k]``, the touched leaves ``t.dirty[:t.cnt[0].dirty]``,
-    and ``rec[k] = (fallback, r, c_aniso, u...)`` records each dart's Poisson test."""
+    sample indices are ``out_idx[:k]``, the touched leaves are appended to
+    ``t.dirty[:t.cnt[0].dirty]``, and ``rec[k] = (fallback, r, c_aniso, distance, u...)``
+    records each dart's Poisson test (:func:`_dart`). ``state`` (1,) uint64 is the random
+    stream, advanced.
+
+    Stops early, with the leaf left on the heap, when the next leaf's row of ``slots`` is
+    full (samples no plane separates): the caller widens ``slots`` and calls again."""
     d = t.pts.shape[1]
-    state = np.empty(1, np.uint64)
-    state[0] = np.uint64(seed)
+    width = t.slots.shape[1]
     cand = np.empty(d)
     best = np.empty(d)
     u = np.empty(d)
     stack = np.empty(STACK, np.int64)
-    t.cnt[0].dirty = 0
+    nbr = np.empty(NEIGHBOURS, np.int64)
     k = 0
     while k < nb and t.cnt[0].heap > 0:
+        top = t.heap_node[0]
+        if t.nsamp[top] >= width and t.split_dim[top] < 0 and t.version[top] == t.heap_ver[0]:
+            break
         node, ver = _heap_pop(t)
         if t.split_dim[node] >= 0 or t.version[node] != ver or t.band[node] != 0:
             continue                                     # lazy invalidation
         logvol = _log_metric_volume(t, node)
         r = math.exp(log_poisson_radius(logvol, d, float(p.capacity), p.rho))   # eq. 2-4
-        ok, c_aniso = _dart(t, p, t.lo[node], t.hi[node], r, t.aniso[node], state, cand,
-                            best, u, stack)
+        ok, c_aniso, dm = _dart(t, p, t.lo[node], t.hi[node], r, t.aniso[node], state,
+                                cand, best, u, stack, nbr)
         s = t.cnt[0].samples
         t.cnt[0].samples = s + 1
         t.pts[s, :] = cand[:]
@@ -392,7 +577,8 @@ def throw_darts(t, p, nb, seed, out_idx, rec):
         rec[k, 0] = 0.0 if ok else 1.0
         rec[k, 1] = r
         rec[k, 2] = c_aniso
-        rec[k, 3:] = u[:]
+        rec[k, 3] = dm
+        rec[k, 4:] = u[:]
         out_idx[k] = s
         _add_sample(t, node, s, p.capacity)
         k += 1
@@ -400,32 +586,39 @@ def throw_darts(t, p, nb, seed, out_idx, rec):
 
 
 @njit(cache=True)
-def fill_band(t, p, boxes_lo, boxes_hi, cum_vol, n_fake, r, seed):
+def fill_band(t, p, boxes_lo, boxes_hi, cum_vol, n_fake, r, state):
     """§5.4: ``n_fake`` location-only samples in the band boxes (chosen by volume), each a
-    Poisson dart of radius ``r`` (the subspace's expected final spacing)."""
+    Poisson dart of radius ``r`` (the subspace's expected final spacing). ``state`` (1,)
+    uint64 is the random stream, advanced. Returns the number placed: fewer than
+    ``n_fake`` when a dart's leaf has filled its row of ``slots`` (samples no plane
+    separates; that dart is dropped): the caller widens ``slots`` and places the rest."""
     d = t.pts.shape[1]
-    state = np.empty(1, np.uint64)
-    state[0] = np.uint64(seed)
+    width = t.slots.shape[1]
     cand = np.empty(d)
     best = np.empty(d)
     u = np.empty(d)
     zero = np.zeros(d)
     stack = np.empty(STACK, np.int64)
+    nbr = np.empty(NEIGHBOURS, np.int64)
     total = cum_vol[-1]
-    for _ in range(n_fake):
+    for i in range(n_fake):
         x = _rand(state) * total
         b = 0
         while b < cum_vol.shape[0] - 1 and cum_vol[b] <= x:
             b += 1
-        _dart(t, p, boxes_lo[b], boxes_hi[b], r, zero, state, cand, best, u, stack)
+        _dart(t, p, boxes_lo[b], boxes_hi[b], r, zero, state, cand, best, u, stack, nbr)
+        node = _descend(t, cand, 0)
+        if t.nsamp[node] >= width:
+            t.cnt[0].dirty = 0
+            return i
         s = t.cnt[0].samples
         t.cnt[0].samples = s + 1
         t.pts[s, :] = cand[:]
         t.kind[s] = LOCATION
-        node = _descend(t, cand, 0)
         t.cnt[0].dirty = 0
         _add_sample(t, node, s, p.capacity)
     t.cnt[0].dirty = 0
+    return n_fake
 
 
 @njit(cache=True)
