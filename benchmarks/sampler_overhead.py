@@ -49,7 +49,7 @@ def command_walls(name: str, size: int, spp: int, runs: int) -> dict[str, list[f
         def wall(sampler: str, sz: int) -> float:
             cmd = [sys.executable, "-m", "kdpar", "render",
                    str(ROOT / f"configs/functions/{name}.yaml"), "--quiet", "--force",
-                   "-o", f"{tmp}/{sampler}"]
+                   "-o", f"{tmp}/out-{sampler}"]   # not tmp/kdpar: -m kdpar would import it
             for k, v in overrides(sampler, sz, spp):
                 cmd += ["--set", f"{k}={v}"]
             t0 = time.perf_counter()
