@@ -338,6 +338,22 @@ def split_at(t, node, dim, v):
     return _do_split(t, node, dim, v)
 
 
+@njit(cache=True, inline="always")
+def _metric_d2(t, s, cand, u, c_aniso):
+    """Squared (anisotropic) metric distance from ``cand`` to sample ``s``:
+    ``|e|^2 - c_aniso (e . u)^2`` with ``e`` in metric units (§5.3: closer along the
+    anisotropic vector)."""
+    d2 = 0.0
+    proj = 0.0
+    for j in range(cand.shape[0]):
+        e = (t.pts[s, j] - cand[j]) * t.scale[j]
+        d2 += e * e
+        proj += e * u[j]
+    if c_aniso > 0.0:
+        d2 -= c_aniso * proj * proj
+    return d2
+
+
 @njit(cache=True)
 def _min_dist(t, cand, r, u, c_aniso, stop, stack):
     """Smallest (anisotropic) metric distance from ``cand`` to a stored sample, searched only
@@ -373,15 +389,7 @@ def _min_dist(t, cand, r, u, c_aniso, stop, stack):
             top += 2
             continue
         for q in range(t.nsamp[node]):
-            s = t.slots[node, q]
-            d2 = 0.0
-            proj = 0.0
-            for j in range(d):
-                e = (t.pts[s, j] - cand[j]) * scale[j]
-                d2 += e * e
-                proj += e * u[j]
-            if c_aniso > 0.0:
-                d2 -= c_aniso * proj * proj     # §5.3: closer along the anisotropic vector
+            d2 = _metric_d2(t, t.slots[node, q], cand, u, c_aniso)
             if d2 < best * best:
                 best = math.sqrt(max(d2, 0.0))
                 if best < stop:
@@ -480,19 +488,9 @@ def _gather(t, blo, bhi, reach2, stack, nbr):
 @njit(cache=True)
 def _nearest_of(t, nbr, m, cand, r, u, c_aniso, stop):
     """:func:`_min_dist` over the gathered samples ``nbr[:m]`` instead of the tree."""
-    d = t.pts.shape[1]
-    scale = t.scale
     best = r
     for i in range(m):
-        s = nbr[i]
-        d2 = 0.0
-        proj = 0.0
-        for j in range(d):
-            e = (t.pts[s, j] - cand[j]) * scale[j]
-            d2 += e * e
-            proj += e * u[j]
-        if c_aniso > 0.0:
-            d2 -= c_aniso * proj * proj         # §5.3: closer along the anisotropic vector
+        d2 = _metric_d2(t, nbr[i], cand, u, c_aniso)
         if d2 < best * best:
             best = math.sqrt(max(d2, 0.0))
             if best < stop:
