@@ -316,7 +316,9 @@ def insert_points(t, cap, first, count):
 @njit(cache=True)
 def insert_points_in(t, cap, first, order, start):
     """:func:`insert_points` of samples ``first + order[start:]``, in that order; returns
-    the position in ``order`` reached (``len(order)``, or earlier: a full row)."""
+    the position in ``order`` reached (``len(order)``, or earlier: a full row). The loop is
+    written out again, not shared through an inlined helper: that measured 1.0 against
+    0.36 us a sample (1 M random 4-D inserts)."""
     width = t.slots.shape[1]
     for i in range(start, order.shape[0]):
         s = first + order[i]
