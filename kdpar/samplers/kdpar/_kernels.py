@@ -290,35 +290,13 @@ def _add_sample(t, node, s, cap):
 
 
 @njit(cache=True)
-def insert_points(t, cap, first, count):
-    """Insert stored samples ``first .. first+count`` into their leaves (splitting).
+def insert_points(t, cap, first, order, start):
+    """Insert stored samples ``first + order[start:]`` into their leaves, in that order
+    (median-splitting leaves above ``cap``; the order decides the splits).
 
-    Returns the first sample not inserted: ``first + count``, or earlier when a leaf whose
+    Returns the position in ``order`` reached: ``len(order)``, or earlier when a leaf whose
     samples no plane separates has filled its row of ``slots`` (the caller widens it and
     resumes there)."""
-    width = t.slots.shape[1]
-    for s in range(first, first + count):
-        node = _descend(t, t.pts[s], 0)
-        if t.nsamp[node] >= width:
-            t.cnt[0].dirty = 0
-            return s
-        # _add_sample written out, without its touched-leaf record (callers recompute every
-        # leaf after a bulk insert): a call per sample passes the whole tree tuple by value
-        # (measured 0.35 us a sample)
-        t.slots[node, t.nsamp[node]] = s
-        t.nsamp[node] += 1
-        if t.nsamp[node] > cap:
-            _split_median(t, t.scale, node)
-    t.cnt[0].dirty = 0
-    return first + count
-
-
-@njit(cache=True)
-def insert_points_in(t, cap, first, order, start):
-    """:func:`insert_points` of samples ``first + order[start:]``, in that order; returns
-    the position in ``order`` reached (``len(order)``, or earlier: a full row). The loop is
-    written out again, not shared through an inlined helper: that measured 1.0 against
-    0.36 us a sample (1 M random 4-D inserts)."""
     width = t.slots.shape[1]
     for i in range(start, order.shape[0]):
         s = first + order[i]
@@ -326,6 +304,9 @@ def insert_points_in(t, cap, first, order, start):
         if t.nsamp[node] >= width:
             t.cnt[0].dirty = 0
             return i
+        # _add_sample written out, without its touched-leaf record (callers recompute every
+        # leaf after a bulk insert): a call per sample passes the whole tree tuple by value
+        # (measured 0.35 us a sample)
         t.slots[node, t.nsamp[node]] = s
         t.nsamp[node] += 1
         if t.nsamp[node] > cap:

@@ -130,18 +130,11 @@ class Tree:
         if aux is not None:
             a.aux[s0:s0 + n] = aux
         a.cnt["samples"] = s0 + n
-        if order is not None:
-            order = np.asarray(order, np.int64)
-            i = 0
-            while i < n:
-                i = int(K.insert_points_in(self.a, self.capacity, s0, order, i))
-                if i < n:
-                    self._widen_slots()
-            return idx
-        s = s0
-        while s < s0 + n:
-            s = int(K.insert_points(self.a, self.capacity, s, s0 + n - s))
-            if s < s0 + n:
+        order = np.arange(n) if order is None else np.asarray(order, np.int64)
+        i = 0
+        while i < n:
+            i = int(K.insert_points(self.a, self.capacity, s0, order, i))
+            if i < n:
                 self._widen_slots()
         return idx
 
