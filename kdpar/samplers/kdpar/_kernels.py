@@ -139,6 +139,19 @@ def _do_split(t, node, dim, v):
     return c
 
 
+@njit(cache=True, inline="always")
+def _sort_along(t, node, dim, vals):
+    """``vals[:nsamp]``: the coordinates ``dim`` of leaf ``node``'s samples, sorted
+    (insertion sort: a leaf holds U + 1, a few dozen)."""
+    for q in range(t.nsamp[node]):
+        x = t.pts[t.slots[node, q], dim]
+        i = q
+        while i > 0 and vals[i - 1] > x:
+            vals[i] = vals[i - 1]
+            i -= 1
+        vals[i] = x
+
+
 @njit(cache=True)
 def _split_median(t, scale, node):
     """Median split along the longest dimension in the metric ``scale``; the next longest if
@@ -156,13 +169,7 @@ def _split_median(t, scale, node):
                 dim = j
         if lens[dim] < 0.0:
             break
-        for q in range(n):                       # insertion sort (n <= U + 1 is small)
-            x = t.pts[t.slots[node, q], dim]
-            i = q
-            while i > 0 and vals[i - 1] > x:
-                vals[i] = vals[i - 1]
-                i -= 1
-            vals[i] = x
+        _sort_along(t, node, dim, vals)
         k = n // 2
         a = vals[k - 1]
         b = vals[k]
@@ -202,13 +209,7 @@ def _split_nearest_gap(t, scale, node, vals):
         lens[dim] = -1.0
         if t.snap[dim] > 0.0:
             continue                             # _split_median tried every grid plane
-        for q in range(n):
-            x = t.pts[t.slots[node, q], dim]
-            i = q
-            while i > 0 and vals[i - 1] > x:
-                vals[i] = vals[i - 1]
-                i -= 1
-            vals[i] = x
+        _sort_along(t, node, dim, vals)
         k = n // 2
         best = -1
         for i in range(1, n):
