@@ -11,9 +11,9 @@ Two measures, both against ``sobol`` on the same config (both sides in the same 
   oracle's own time (measured around every ``evaluate`` call), in µs per sample of N_T;
   ``sobol``'s plan + tasks minus its oracle time is the yardstick the total is compared to.
 
-The closed-form integrands (``oracles/functions.py``) exist in 2-D (``edge``), 3-D
-(``moving_edge``) and 4-D (``soft_shadow``, ``defocused_edge``); there is no closed-form
-5-D or 7-D one, so those rows of the issue need the analytic tracer (not measured here).
+The closed-form integrands (``oracles/functions.py``) cover every D of the issue: 2-D
+(``edge``), 3-D (``moving_edge``), 4-D (``soft_shadow``, ``defocused_edge``), 5-D
+(``moving_defocused_edge``: t and the lens) and 7-D (``blurred_shadow``: t, lens, light).
 
     .venv/bin/python benchmarks/sampler_overhead.py [--runs 3] [--out FILE] [--only NAME:SIZE:SPP]
     .venv/bin/python benchmarks/sampler_overhead.py --kernels     # where the refine time goes
@@ -34,6 +34,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 CASES = [("edge", 256, 16), ("moving_edge", 256, 16), ("soft_shadow", 256, 16),
+         ("moving_defocused_edge", 256, 16), ("blurred_shadow", 256, 16),
          ("soft_shadow", 512, 16)]
 
 

@@ -5,18 +5,27 @@ the unit cube of :mod:`kdpar.dims` (x right, y down). Every pixel value of the e
 is the mean of the integrand over the pixel's column (its (x, y) box times the unit cube of
 the other dimensions), in closed form.
 
-=================  ========================  ==============================================
-``name``           dimensions                integrand
-=================  ========================  ==============================================
-``disc``           x, y                      ``inside`` in a disc of ``radius`` at ``center``
-``gaussian``       x, y                      ``outside + inside * exp(-|p-c|^2 / 2 sigma^2)``
-``edge``           x, y                      ``inside`` where ``x < e``, the tilted edge
-``moving_edge``    x, y, t                   an edge moving with t (motion blur)
-``defocused_edge`` x, y, lens_u, lens_v      an edge shifted by the lens (depth of field)
-``soft_shadow``    x, y, light_u, light_v    an edge shifted by the light (penumbra)
-``spike``          x, y                      ``outside + inside`` on a line ``line_width_px``
-                                             wide (a thin bright feature)
-=================  ========================  ==============================================
+=========================  ====================  ==========================================
+``name``                   dimensions            integrand
+=========================  ====================  ==========================================
+``disc``                   x, y                  ``inside`` in a disc of ``radius`` at
+                                                 ``center``
+``gaussian``               x, y                  ``outside + inside * exp(-|p-c|^2 / 2
+                                                 sigma^2)``
+``edge``                   x, y                  ``inside`` where ``x < e``, the tilted edge
+``moving_edge``            x, y, t               an edge moving with t (motion blur)
+``defocused_edge``         x, y, lens_u, lens_v  an edge shifted by the lens (depth of field)
+``soft_shadow``            x, y, light_u,        an edge shifted by the light (penumbra)
+                           light_v
+``moving_defocused_edge``  x, y, t, lens_u,      an edge moving with t and shifted by the
+                           lens_v                lens (motion blur and depth of field, 5-D)
+``blurred_shadow``         x, y, t, lens_u,      the same edge also shifted by the light
+                           lens_v, light_u,      (every non-image dimension, 7-D)
+                           light_v
+``spike``                  x, y                  ``outside + inside`` on a line
+                                                 ``line_width_px`` wide (a thin bright
+                                                 feature)
+=========================  ====================  ==========================================
 
 The edges are ``e = offset + sum_d slope[d] * (z_d - 1/2)`` over the dimensions named in
 ``slope``; their defaults per name are in :data:`DEFAULT_SLOPES`.
@@ -57,6 +66,8 @@ DIMENSIONS: dict[str, tuple[str, ...]] = {
     "moving_edge": ("x", "y", "t"),
     "defocused_edge": ("x", "y", "lens_u", "lens_v"),
     "soft_shadow": ("x", "y", "light_u", "light_v"),
+    "moving_defocused_edge": ("x", "y", "t", "lens_u", "lens_v"),
+    "blurred_shadow": ("x", "y", "t", "lens_u", "lens_v", "light_u", "light_v"),
 }
 
 DEFAULT_SLOPES: dict[str, dict[str, float]] = {
@@ -65,13 +76,17 @@ DEFAULT_SLOPES: dict[str, dict[str, float]] = {
     "moving_edge": {"y": 0.2, "t": 0.25},
     "defocused_edge": {"y": 0.2, "lens_u": 0.15, "lens_v": 0.1},
     "soft_shadow": {"y": -0.25, "light_u": 0.12, "light_v": 0.08},
+    "moving_defocused_edge": {"y": 0.2, "t": 0.2, "lens_u": 0.1, "lens_v": 0.07},
+    "blurred_shadow": {"y": 0.15, "t": 0.08, "lens_u": 0.05, "lens_v": 0.04, "light_u": 0.05,
+                       "light_v": 0.03},
 }
 
 
 class FunctionParams(OracleParams):
     type: Literal["function"] = "function"
     name: Literal["disc", "gaussian", "edge", "moving_edge", "defocused_edge", "soft_shadow",
-                  "spike"] = Field(description="the integrand (table above)")
+                  "spike", "moving_defocused_edge", "blurred_shadow"] = Field(
+        description="the integrand (table above)")
     inside: RGB = Field(default=(1.0, 1.0, 1.0), description="RGB inside the feature")
     outside: RGB = Field(default=(0.05, 0.05, 0.05), description="RGB outside it")
     center: tuple[float, float] = Field(default=(0.5, 0.5),
@@ -129,7 +144,14 @@ def clip_box_integral(c: np.ndarray, coeffs: list[float], lo: list[np.ndarray],
             u = u + coeffs[i] * (hi[i] if bit else lo[i])
             sign = sign if bit else -sign
         total += sign * (_ramp(u, n + 1) - _ramp(u - h, n + 1))
-    return factor * total / math.prod(coeffs[i] for i in active)
+    total = total / math.prod(coeffs[i] for i in active)
+    # where the box lies wholly on one side the integral is 0 or h |box|; the corner sum
+    # would cancel there to only ~1e-6 in 6 variables (terms of size u^7 / 7!)
+    low = c + sum(np.minimum(coeffs[i] * lo[i], coeffs[i] * hi[i]) for i in active)
+    high = c + sum(np.maximum(coeffs[i] * lo[i], coeffs[i] * hi[i]) for i in active)
+    vol = math.prod(hi[i] - lo[i] for i in active)
+    total = np.where(high <= 0.0, 0.0, np.where(low >= h, h * vol, total))
+    return factor * total
 
 
 def _half_chord_primitive(x: np.ndarray, r: float) -> np.ndarray:

@@ -45,6 +45,36 @@ def test_clip_box_integral_against_quadrature():
     assert v[0] == pytest.approx(0.2)
 
 
+def test_clip_box_integral_in_six_variables_against_exact_rationals():
+    """The 7-D edge's 64-corner sum of u^7 / 7! terms, against the same formula in exact
+    rational arithmetic: the cancellation costs less than 1e-9 of the pixel's value."""
+    from fractions import Fraction
+    from itertools import product
+    rng = np.random.default_rng(5)
+    coeffs = [0.15, 0.08, 0.05, 0.04, 0.05, 0.03]
+    h = 1.0 / 512
+    for _ in range(20):
+        c = float(rng.uniform(-0.25, 0.25))
+        y0 = float(rng.integers(0, 512)) / 512
+        lo = [y0] + [0.0] * 5
+        hi = [y0 + 1.0 / 512] + [1.0] * 5
+        got = clip_box_integral(np.array([c]), coeffs, [np.array([v]) for v in lo],
+                                [np.array([v]) for v in hi], np.array([h]))[0]
+
+        def ramp(u):
+            return max(u, Fraction(0)) ** 7 / math.factorial(7)
+        total = Fraction(0)
+        for corner in product((0, 1), repeat=6):
+            u = Fraction(c)
+            sign = 1
+            for bit, a, lo_i, hi_i in zip(corner, coeffs, lo, hi, strict=True):
+                u += Fraction(a) * Fraction(hi_i if bit else lo_i)
+                sign = sign if bit else -sign
+            total += sign * (ramp(u) - ramp(u - Fraction(h)))
+        exact = float(total / math.prod(Fraction(a) for a in coeffs))
+        assert abs(got - exact) <= 1e-9 * h / 512, (c, y0, got, exact)   # seen: 1.6e-11
+
+
 @pytest.mark.parametrize("name", sorted(DIMENSIONS))
 def test_exact_image_matches_monte_carlo(name):
     w, h = 12, 10
