@@ -157,7 +157,9 @@ def plan_stage(job: RenderJob, ckpt: Checkpoint | None, resume: bool,
     """The sampler's plan and its wall times (``plan`` in all; with a prelude also its
     parts ``prepare``, ``prelude`` and ``replan``), from the checkpoint when resuming. A
     plan with a prelude runs it through the executor (checkpointed like any task) and is
-    replaced by ``sampler.replan``'s final plan, which is saved in its place."""
+    replaced by ``sampler.replan``'s final plan. That plan is not saved: it carries every
+    base sample again (235 MB at 1024 x 1024, 8 spp, 6-D), and a resume gets it back
+    by running replan (deterministic) on the checkpointed prelude results."""
     saved = ckpt.load_plan() if ckpt is not None and resume else None
     if saved is not None:
         plan, seconds = saved
@@ -179,8 +181,6 @@ def plan_stage(job: RenderJob, ckpt: Checkpoint | None, resume: bool,
         t2 = time.perf_counter()
         stages = {"plan": seconds + t2 - t0, "prepare": seconds, "prelude": t1 - t0,
                   "replan": t2 - t1}
-        if ckpt is not None:
-            ckpt.save_plan(plan, stages["plan"])
     return plan, stages
 
 

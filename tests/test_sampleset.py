@@ -350,3 +350,39 @@ def test_prelude_results_checkpointed_before_an_interrupt_are_not_run_again(tmp_
     assert len(prelude) == res.stats["tasks"] - 2       # one prelude task per subspace: the
     # two checkpointed before the interrupt were kept
     assert (~res.samples["fake"]).sum() == res.stats["N_T"]
+
+
+def test_an_interrupt_after_the_prelude_resumes_without_it_bit_identical(tmp_path,
+                                                                         monkeypatch):
+    """The final plan is not checkpointed (it repeats every base sample): a resume replans
+    from the checkpointed prelude results, runs no prelude task again and gives the same
+    image."""
+    from kdpar.samplers.base import PRELUDE_ID
+    from kdpar.samplers.kdpar import KdparSampler
+
+    fresh = render(config(tmp_path, STAGED, save=False))
+    ck = tmp_path / "ck"
+    ran: list[int] = []
+    run_task = KdparSampler.run_task
+
+    def stop_at_second_final_task(self, cfg, task, oracle):
+        if task.id < PRELUDE_ID and sum(i < PRELUDE_ID for i in ran) == 2:
+            raise KeyboardInterrupt
+        ran.append(task.id)
+        return run_task(self, cfg, task, oracle)
+
+    monkeypatch.setattr(KdparSampler, "run_task", stop_at_second_final_task)
+    with pytest.raises(KeyboardInterrupt):
+        render(config(tmp_path, STAGED, save=False), checkpoint=ck)
+    plan = json.loads((ck / "plan.json").read_text())
+    assert plan["fields"]["prelude"], "the checkpointed plan is the one before the prelude"
+    ran.clear()
+    monkeypatch.setattr(KdparSampler, "run_task",
+                        lambda self, cfg, task, oracle: ran.append(task.id)
+                        or run_task(self, cfg, task, oracle))
+    res = render(config(tmp_path, STAGED, save=False), checkpoint=ck, resume=True)
+    assert not any(i >= PRELUDE_ID for i in ran)
+    assert res.stats["resumed_tasks"] == 2 and len(ran) == res.stats["tasks"] - 2
+    assert np.array_equal(res.image, fresh.image)
+    for k, v in fresh.aovs.items():
+        assert np.array_equal(res.aovs[k], v), k
