@@ -58,22 +58,28 @@ def run_prelude(config: Config, task: Task, oracle: Oracle) -> TaskResult:
         rgb[k:k + BATCH] = r
         if aux is not None and x is not None:
             aux[k:k + BATCH] = x
-    payload = {"pts": pts, "rgb": rgb, "seq": seq}
+    # not the points: the final task makes them again (own_base_points is a pure function
+    # of the task), so they do not travel to this process, into the checkpoint and back
+    # (48 of 112 bytes a sample in 6-D); replan needs only their pixels
+    payload = {"pix": pixel_of(pts, w, h), "rgb": rgb, "seq": seq}
     if aux is not None:
         payload["aux"] = aux
     return TaskResult(id=task.id, window=(0, 0, 0, 0), channels={}, samples=len(pts),
                       evaluations=len(pts), sanitized=counts, payload=payload)
 
 
-def base_samples(task: Task, result: TaskResult, d: int) -> dict[str, np.ndarray]:
-    """A subspace's whole base layer: its prepare samples and the prelude's."""
+def base_samples(task: Task, result: TaskResult, d: int, w: int, h: int
+                 ) -> dict[str, np.ndarray]:
+    """A subspace's whole base layer, its prepare samples and then the prelude's: their
+    pixels, values, sequence indices and aux data (the points: :func:`.staged.base_points`)."""
     data, pay = task.data, result.payload
     aux_p = data.get("aux")
     aux = None
     if "aux" in pay:
         aux = np.concatenate([aux_p if aux_p is not None else
                               np.full((len(data["points"]), 4), np.nan), pay["aux"]])
-    return {"pts": np.concatenate([np.asarray(data["points"]).reshape(-1, d), pay["pts"]]),
+    return {"pix": np.concatenate([pixel_of(np.asarray(data["points"]).reshape(-1, d), w, h),
+                                   pay["pix"]]),
             "rgb": np.concatenate([np.asarray(data["rgb"]).reshape(-1, 3), pay["rgb"]]),
             "seq": np.concatenate([np.asarray(data["prepare_seq"], np.int64), pay["seq"]]),
             "aux": aux}
@@ -97,7 +103,7 @@ def first_pass(config: Config, layers: list[dict[str, np.ndarray]], b: int
     sums = PixelSums.empty(0, h, w)
     for layer in layers:
         depth = layer["aux"][:, 0] if layer["aux"] is not None else None
-        flat = pixel_of(layer["pts"], w, h)
+        flat = layer["pix"]
         if len(flat) == 0:
             continue
         # each layer's sums over the pixel window it touches (not the whole image: 37
@@ -131,19 +137,19 @@ def replan(config: Config, plan: Plan, results: list[TaskResult], d: int) -> Pla
     w, h = config.image.width, config.image.height
     by_id = {r.id: r for r in results}
     prelude = sorted(plan.prelude, key=lambda t: t.id)
-    layers = [base_samples(t, by_id[t.id], d) for t in prelude]
+    layers = [base_samples(t, by_id[t.id], d, w, h) for t in prelude]
     b = int(prelude[0].data["base"]) if prelude else 1
     err, fund = first_pass(config, layers, b)
-    count = np.bincount(np.concatenate([pixel_of(x["pts"], w, h) for x in layers]),
+    count = np.bincount(np.concatenate([x["pix"] for x in layers]),
                         minlength=w * h).astype(np.float64)
     # a pixel of error e ends up with samples in proportion to about sqrt(e) (Neyman's
     # allocation, which pixel_adaptive's rounds approach as each pixel's error falls with
     # its samples): eq. 9's eps_i is what the subspace's pixels will ask for in the end
     need = np.sqrt(fund) ** (2.0 * p.budget_power) / np.maximum(count, 1)
-    eps = np.array([need[pixel_of(x["pts"], w, h)].sum() for x in layers])
+    eps = np.array([need[x["pix"]].sum() for x in layers])
     vols = np.array([float(np.prod(np.asarray(t.data["hi"]) - np.asarray(t.data["lo"])))
                      for t in prelude])
-    initial = np.array([len(x["pts"]) for x in layers], np.int64)
+    initial = np.array([len(x["pix"]) for x in layers], np.int64)
     final, raw, flat = subspace_budgets(eps, vols, initial, config.total_samples,
                                         int(plan.stats.get("prepare_capacity_used", 1)),
                                         p.budget_volume_share)
@@ -152,13 +158,12 @@ def replan(config: Config, plan: Plan, results: list[TaskResult], d: int) -> Pla
     tasks = []
     for i, (t, x) in enumerate(zip(prelude, layers, strict=True)):
         y0, y1, x0, x1 = pixel_window(np.asarray(t.data["lo"]), np.asarray(t.data["hi"]), w, h)
+        # the prepare points and ids stay: the task makes its base points again from them
         data = {k: v for k, v in t.data.items()
-                if k not in ("subspace", "points", "rgb", "aux", "prepare_seq",
-                             "prepare_ids", "band_points")}
+                if k not in ("subspace", "rgb", "aux", "prepare_seq", "band_points")}
         data.update({
             "final": int(final[i]), "budget": int(final[i] - initial[i]),
-            "base_pts": x["pts"], "base_rgb": x["rgb"], "base_aux": x["aux"],
-            "base_seq": x["seq"],
+            "base_rgb": x["rgb"], "base_aux": x["aux"], "base_seq": x["seq"],
             "funding": grid_fund[y0:y1, x0:x1].copy(),
             "halo": np.pad(grid_err, HALO)[y0:y1 + 2 * HALO, x0:x1 + 2 * HALO].copy(),
         })

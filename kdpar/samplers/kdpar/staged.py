@@ -106,6 +106,14 @@ def own_base_points(task: Task, w: int, h: int, d: int, seed: int
     return pts[mine], ids[mine] % b
 
 
+def base_points(task: Task, w: int, h: int, d: int, seed: int) -> np.ndarray:
+    """The points of a final task's base layer, in the order of
+    :func:`.base_pass.base_samples`: the prepare stage's, then those its prelude task
+    evaluated (made again, bit for bit: the prelude does not send them back)."""
+    own, _ = own_base_points(task, w, h, d, seed)
+    return np.concatenate([np.asarray(task.data["points"]).reshape(-1, d), own])
+
+
 HALF_BUFFERS = 6      # Cycles' half buffer and 5 more (bits 0-5 of the sequence index)
 HALO = 2              # pixels of first-pass errors around a subspace's window
 FIRST_DILATION = 5    # the first stage's dilation window (later ones: 3 x 3)
@@ -180,11 +188,11 @@ def refine_staged(config: Config, task: Task, oracle: Oracle) -> Staged:
     tree.a.split_rule[0] = 1 if p.split_rule == "variation" else 0
     counts = sanitize.empty_counts()
     evaluations = 0
-    if "base_pts" not in data:                # the prepare samples; the task does the rest
+    if "base_rgb" not in data:                # the prepare samples; the task does the rest
         idx = tree.add_samples(np.asarray(data["points"]), REAL, np.asarray(data["rgb"]),
                                data.get("aux"))
         tree.a.seq[idx] = np.asarray(data["prepare_seq"])
-    if "base_pts" in data:                    # the base pass evaluated the base layer
+    if "base_rgb" in data:                    # the base pass evaluated the base layer
         # in 2-D inserted in van der Corput order, not pixel by pixel (stored pixel by
         # pixel, as the sums over a pixel's samples run): a leaf splits at the median of
         # samples spread over it, so the tree stays about log2(N / U) deep (row-major
@@ -193,10 +201,9 @@ def refine_staged(config: Config, task: Task, oracle: Oracle) -> Staged:
         # balanced tree splits the non-image dimensions early, every pixel column meets
         # more nodes, and the darts' warp costs more than the inserts save (soft_shadow
         # 512 x 512: refine 0.98 -> 1.24 us a sample, in process, same run)
-        idx = tree.add_samples(np.asarray(data["base_pts"]), REAL,
-                               np.asarray(data["base_rgb"]), data.get("base_aux"),
-                               order=spread_order(len(data["base_pts"])) if d == 2
-                               else None)
+        base = base_points(task, w, h, d, config.seed)
+        idx = tree.add_samples(base, REAL, np.asarray(data["base_rgb"]), data.get("base_aux"),
+                               order=spread_order(len(base)) if d == 2 else None)
         tree.a.seq[idx] = np.asarray(data["base_seq"])
         own, own_seq = np.zeros((0, d)), np.zeros(0, np.int64)
     else:
