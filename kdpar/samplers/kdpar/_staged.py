@@ -163,6 +163,18 @@ def warp_pixel(split_dim, split_val, left, mass, c_lo, c_hi, u, x, lo, hi, start
 
 
 @njit(cache=True)
+def inside_box(pts, lo, hi, out):
+    """``out[i]``: whether ``lo <= pts[i] < hi`` in every dimension (one pass)."""
+    for i in range(pts.shape[0]):
+        ok = True
+        for j in range(pts.shape[1]):
+            if not (pts[i, j] >= lo[j] and pts[i, j] < hi[j]):
+                ok = False
+                break
+        out[i] = ok
+
+
+@njit(cache=True)
 def stage_points(t, q, counts, win, box_lo, box_hi, table, seq, mix, uniform, out_pts,
                  out_pix, out_seq):
     """The warped points of one stage: pixel ``k`` of the window gets ``counts[k]`` points,

@@ -101,8 +101,12 @@ def own_base_points(task: Task, w: int, h: int, d: int, seed: int
     y0, y1, x0, x1 = pixel_window(lo, hi, w, h)
     ids = ids_in_pixels(x0, x1, y0, y1, b, w)
     pts = points_of(ids, b, seed, w, h, d)
-    inside = np.all((pts >= lo) & (pts < hi), axis=1)
-    mine = inside & ~np.isin(ids, task.data["prepare_ids"], assume_unique=True)
+    mine = np.empty(len(ids), np.bool_)
+    S.inside_box(pts, lo.astype(np.float64), hi.astype(np.float64), mine)
+    prep = np.sort(np.asarray(task.data["prepare_ids"], np.int64))
+    if len(prep):                              # membership by binary search (ids unique)
+        at = np.minimum(np.searchsorted(prep, ids), len(prep) - 1)
+        mine &= prep[at] != ids
     return pts[mine], ids[mine] % b
 
 
