@@ -14,7 +14,7 @@ from kdpar.executors.process import ProcessParams
 from kdpar.render import render
 from kdpar.samplers import bands
 from kdpar.samplers.allocation import PixelSums, proportional_counts
-from kdpar.samplers.pixel_adaptive import draw, first_spp
+from kdpar.samplers.pixel_adaptive import doubling_counts, draw, first_spp
 from kdpar.samplers.sobol import sobol_points, sobol_uint32
 from kdpar.worker import build_oracle
 from tests.helpers import function_config
@@ -238,3 +238,100 @@ def test_pixel_sums_kernel_matches_bincounts(with_depth):
         assert (x is None and y is None) or np.array_equal(x, y), name
     with pytest.raises(ValueError, match="outside the window"):
         a.add(np.array([a.size]), np.array([0]), np.ones((1, 3)), None)
+
+
+# ``counts: power_of_two``: every pixel's count a power of two of its own sequence
+
+POW2 = {"type": "pixel_adaptive", "counts": "power_of_two", "error": "net_half"}
+
+
+def _is_pow2(n: np.ndarray) -> np.ndarray:
+    n = n.astype(np.int64)
+    return (n > 0) & ((n & (n - 1)) == 0)
+
+
+@pytest.mark.parametrize("error", ["net_half", "half_buffer"])
+@pytest.mark.parametrize(("w", "h", "spp", "fn"), [
+    (1, 1, 1, "edge"), (7, 3, 4, "defocused_edge"), (16, 16, 16, "gaussian"),
+    (33, 17, 8, "disc"), (16, 16, 64, "edge"), (9, 5, 2, "spike"),
+])
+def test_power_of_two_exact_count_and_counts(w, h, spp, fn, error):
+    res = render(function_config(fn, w, h, spp, sampler={**POW2, "error": error}))
+    n_t = w * h * spp
+    assert res.stats["samples"] == res.stats["oracle_evaluations"] == n_t
+    assert res.aovs["spp"].sum() == n_t
+    assert np.all(_is_pow2(res.aovs["spp"]))
+    assert res.stats["sampler_stats"]["partial_samples"] == 0
+    assert res.aovs["spp"].max() <= res.stats["sampler_stats"]["max_spp_cap"]
+
+
+def test_power_of_two_partial_doublings_keep_the_exact_count():
+    """spp 5 on 91 pixels: first pass 2, an odd rest (273) no doubling can spend exactly:
+    the last sample is a partial doubling; N_T exactly, the partial samples reported."""
+    w, h, spp = 13, 7, 5
+    res = render(function_config("edge", w, h, spp, sampler=POW2))
+    assert res.aovs["spp"].sum() == res.stats["samples"] == w * h * spp
+    partial = res.stats["sampler_stats"]["partial_samples"]
+    n = res.aovs["spp"]
+    assert partial == 1 and np.count_nonzero(~_is_pow2(n)) == 1
+    # with spp 6 (a multiple of the first pass) no partial doubling is needed
+    res = render(function_config("edge", w, h, 6, sampler=POW2))
+    assert res.stats["sampler_stats"]["partial_samples"] == 0
+    assert np.all(_is_pow2(res.aovs["spp"])) and res.aovs["spp"].sum() == w * h * 6
+
+
+def test_doubling_counts_order_fit_and_skip():
+    prio, n = np.array([4.0, 1.0, 0.0, 2.0]), np.array([2, 2, 2, 4])
+    # per sample, rate 1: a pixel's next doubling at 1/4 of its priority; the first pixel
+    # twice (2 + 4), the last once (4): exactly the share
+    assert doubling_counts(prio, n, 10, 16).tolist() == [6, 0, 0, 4]
+    # no predicted fall: pixel 0 doubles while it fits, then its third doubling (8) does
+    # not and the round stops
+    assert doubling_counts(prio, n, 10, 16, rate=0.0, per_sample=False).tolist() == \
+        [6, 0, 0, 0]
+    # the cap: 2n <= cap
+    assert doubling_counts(prio, n, 100, 8).tolist() == [6, 6, 0, 4]
+    assert doubling_counts(prio, n, 100, 8, positive=False).tolist() == [6, 6, 6, 4]
+    # the first doubling (8) does not fit a share of 6: stop, or pass over it
+    assert doubling_counts(np.array([1.0, 8.0]), np.array([2, 8]), 6, 64).tolist() == [0, 0]
+    assert doubling_counts(np.array([1.0, 8.0]), np.array([2, 8]), 6, 64,
+                           skip=True).tolist() == [6, 0]
+
+
+def test_power_of_two_bands_are_bit_identical_and_exact(tmp_path, monkeypatch):
+    monkeypatch.setattr(bands, "SAMPLES_PER_BAND", 32 * 8 * 4)
+    cfg = function_config("moving_edge", 32, 32, 8, sampler=POW2, seed=3)
+    buf, exr, stats = render_to(cfg, tmp_path / "s")
+    assert stats["tasks"] == 8 and stats["samples"] == 32 * 32 * 8
+    pool = cfg.replace(executor=ProcessParams(type="process", workers=2))
+    buf2, exr2, _ = render_to(pool, tmp_path / "p")
+    assert_bit_identical(buf, buf2)
+    assert_bit_identical(exr, exr2)
+
+
+def test_power_of_two_pixels_are_sobol_nets():
+    """A pixel at 2^k samples holds exactly the first 2^k points of its sequence: its mean
+    equals the sobol sampler's at spp 2^k, bit for bit up to summation order."""
+    res = render(function_config("gaussian", 16, 16, 16, sampler=POW2, seed=1))
+    n = res.aovs["spp"]
+    img = np.asarray(res.image)
+    for k in np.unique(n).astype(int):
+        sob = np.asarray(render(function_config("gaussian", 16, 16, int(k), sampler="sobol",
+                                                seed=1)).image)
+        sel = n == k
+        np.testing.assert_allclose(img[sel], sob[sel], rtol=1e-12, atol=1e-15)
+
+
+def test_power_of_two_beats_sobol_on_the_gaussian():
+    """The smooth integrand Sobol wins against the default (docs/quality.md): with
+    power-of-two counts and the net error the relMSE against the exact integrals is below
+    Sobol's at equal samples on every seed (measured 0.20-0.36x at 4-64 spp, 64 px)."""
+    for spp, bound in ((4, 2.5e-6), (16, 2.0e-8)):
+        pa, sob = [], []
+        for seed in range(3):
+            pa.append(render(function_config("gaussian", 64, 64, spp, sampler=POW2, seed=seed))
+                      .stats["metrics"]["relmse"])
+            sob.append(render(function_config("gaussian", 64, 64, spp, sampler="sobol",
+                                              seed=seed)).stats["metrics"]["relmse"])
+        assert max(pa) < bound, (spp, pa)
+        assert np.all(np.array(pa) < 0.6 * np.array(sob)), (spp, pa, sob)

@@ -9,7 +9,9 @@ parameter            default      meaning
                                   at most spp; with spp = 1 the sampler is Sobol)
 ``rounds``           8            rounds that share the rest of the budget
 ``error``            half_buffer  ``half_buffer``: from the differences to the half buffers;
-                                  ``variance``: the sample variance of the pixel mean
+                                  ``variance``: the sample variance of the pixel mean;
+                                  ``net_half``: from the difference to the second half
+                                  of the pixel's 2^m prefix (a net; power_of_two)
 ``splits``           6            half buffers averaged (1: Cycles' single buffer of every
                                   other sample)
 ``weighting``        relmse       ``relmse``: a channel's squared error / (I^2 + 0.01), as
@@ -20,6 +22,11 @@ parameter            default      meaning
 ``dilation_decay``   0.5          a pixel funded only by a neighbour gets that error x
                                   (min_spp / its samples)^decay
 ``max_factor``       16           a pixel gets at most ``max_factor x spp`` samples
+``counts``           any          ``power_of_two``: every pixel's count stays a power of
+                                  two of its own sequence (doublings; see below)
+``priority``         per_sample   with ``power_of_two``: the order of the doublings,
+                                  ``per_sample`` funding error / n (gain per sample
+                                  spent), ``error`` the funding error alone
 ``batch_size``       65536        points per oracle call
 ``stream``           render       ``reference``: the stream of ``kdpar reference``
 ===================  ===========  ===========================================================
@@ -47,6 +54,27 @@ The scheme:
    proportion to the funding error, every pixel under its cap, the fractions rounded by
    largest remainder: exactly N_T samples in all. Errors are re-estimated after each round.
 
+``counts: power_of_two`` (an option, off by default). A scrambled Sobol prefix of 2^k points
+is a net and, on a smooth integrand, its error falls much faster than 1/N; a count that is
+not a power of two (or points that are not the pixel's own continuation) loses that. With
+this option ``min_spp`` and the cap are rounded down to powers of two, and a round does not
+share its budget in proportion but *doubles* pixels (n more points, the continuation of
+the pixel's sequence), possibly several times: the candidate doublings are ordered by
+``priority`` (``per_sample``: funding error / n, the error removed per sample if every
+pixel converges at the same rate; ``error``: the funding error), a pixel's j-th doubling
+of the round predicted at 2^(-predicted_rate x j) of its error (and 2^j its cost), and
+taken in turn while they fit the round's share and the cap, the round ending at the first
+that does not fit. Errors are re-estimated after each round; rounds continue past
+``rounds`` while a doubling fits in order. Then what is left goes to the doublings that
+fit, by priority, pixels of funding error 0 last. Rounds continue past ``rounds``
+while a doubling still fits. Band budgets are whole multiples of the first-pass count, so
+with an spp that is a multiple of ``min_spp`` (every power-of-two spp) the budget is spent
+exactly by doublings. What cannot be (a remainder smaller than every doubling left, e.g.
+an spp that is not a multiple of ``min_spp``, or every pixel at its cap) is spent as
+*partial* doublings: the highest-priority pixels under the cap get the next points of their
+sequence, fewer than a doubling (``sampler_stats.partial_samples`` counts them, 0 at every
+power-of-two spp); the estimate stays the plain mean. Exactly N_T samples in all either way.
+
 Tasks and determinism: ``plan`` (main process) evaluates the first pass and gives each band
 of rows (:func:`kdpar.samplers.allocation.band_slices`) a budget in proportion to its summed
 funding error. Each band task runs the rounds on its own pixels, dilating across its edges
@@ -61,6 +89,7 @@ Measured against the prototype of issue 11 (64x64, 8 seeds): ``docs/baselines.md
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
@@ -83,7 +112,7 @@ class PixelAdaptiveParams(bands.BandParams):
     type: Literal["pixel_adaptive"] = "pixel_adaptive"
     min_spp: int | None = Field(default=None, ge=1, description="first-pass samples per pixel")
     rounds: int = Field(default=8, ge=1, le=1024, description="rounds sharing the rest")
-    error: Literal["half_buffer", "variance"] = "half_buffer"
+    error: Literal["half_buffer", "variance", "net_half"] = "half_buffer"
     splits: int = Field(default=SPLITS, ge=1, le=SPLITS, description="half buffers averaged")
     weighting: Literal["relmse", "mse"] = "relmse"
     threshold: float = Field(default=0.0, ge=0.0, description="x mean error: unconverged")
@@ -91,24 +120,44 @@ class PixelAdaptiveParams(bands.BandParams):
     first_dilation: Literal[3, 5] = 5
     dilation_decay: float = Field(default=0.5, ge=0.0, le=4.0)
     max_factor: float = Field(default=16.0, ge=1.0, description="cap: max_factor x spp")
+    counts: Literal["any", "power_of_two"] = Field(
+        default="any", description="'power_of_two': counts stay powers of two (doublings)")
+    priority: Literal["per_sample", "error"] = Field(
+        default="per_sample", description="power_of_two: the order of the doublings")
+    predicted_rate: float = Field(default=1.0, ge=0.0, le=4.0,
+                                  description="power_of_two: error ~ n^-rate in a round")
+    net_history: bool = Field(default=True, description="net_half: average every level")
+    history_rate: float = Field(default=2.0, ge=0.0, le=4.0,
+                                description="net_half: a level's error x 2^-rate a level")
+
+
+def _pow2_floor(n: int) -> int:
+    return 1 << (max(1, int(n)).bit_length() - 1)
 
 
 def first_spp(config: Config) -> int:
     """Samples every pixel gets in the first pass."""
     p: PixelAdaptiveParams = config.sampler
     spp = config.samples.spp
-    n0 = p.min_spp if p.min_spp is not None else max(2, spp // 4)
-    return min(spp, n0)
+    n0 = min(spp, p.min_spp if p.min_spp is not None else max(2, spp // 4))
+    return _pow2_floor(n0) if p.counts == "power_of_two" else n0
 
 
 def pixel_cap(config: Config) -> int:
-    """The most samples one pixel may get."""
-    return max(config.samples.spp, int(config.sampler.max_factor * config.samples.spp))
+    """The most samples one pixel may get (a power of two with ``counts: power_of_two``:
+    the largest doubling of the first pass under ``max_factor x spp``, at least spp)."""
+    cap = max(config.samples.spp, int(config.sampler.max_factor * config.samples.spp))
+    if config.sampler.counts == "power_of_two":
+        n0 = first_spp(config)
+        return max(config.samples.spp, n0 << max(0, (cap // n0).bit_length() - 1))
+    return cap
 
 
 def pixel_error(sums: PixelSums, p: PixelAdaptiveParams) -> np.ndarray:
     """Each pixel's estimated squared error of its mean, summed over RGB (see step 2)."""
     mean = sums.mean()
+    if p.error == "net_half":
+        return _net_half_error(sums, mean, p)
     if p.error == "variance":
         n = np.maximum(sums.n, 2)[:, None]
         d2 = np.maximum(sums.s2 / n - mean ** 2, 0.0) / (n - 1)  # s^2 / n
@@ -121,6 +170,97 @@ def pixel_error(sums: PixelSums, p: PixelAdaptiveParams) -> np.ndarray:
     if p.weighting == "relmse":
         d2 = d2 / (mean ** 2 + RELMSE_EPS)  # relMSE's weight of a pixel
     return np.where(valid, d2.sum(axis=1), 0.0)
+
+
+def sums_splits(config: Config) -> int:
+    """Half buffers a pixel keeps: ``SPLITS``, or with ``error: net_half`` enough for the
+    top bit of the largest count (the second half of every 2^m prefix up to the cap)."""
+    if config.sampler.error != "net_half":
+        return SPLITS
+    return max(SPLITS, int(pixel_cap(config)).bit_length())
+
+
+def _net_half_error(sums: PixelSums, mean: np.ndarray, p: PixelAdaptiveParams) -> np.ndarray:
+    """``error: net_half``: with n = 2^m (+ a partial doubling), the squared difference of
+    the mean to the mean of the samples m-1 .. of index bit m - 1 set: for n = 2^m exactly
+    the second half of the prefix, itself a (scrambled, shifted) net like the first half,
+    so the estimate follows the error of a net (the other half buffers split the pixel
+    into regions, e.g. bit 0 of van der Corput is its left or right half, and measure its
+    gradient instead, which does not fall with n). Per channel, optionally over
+    mean^2 + eps, summed over RGB; 0 where n < 2. One degree of freedom per channel."""
+    n = sums.n
+    top = np.maximum(n, 1).astype(np.int64)
+    m = np.floor(np.log2(top)).astype(np.int64)
+    b = np.clip(m - 1, 0, sums.n_half.shape[1] - 1)
+    rows = np.arange(len(n))
+    nb = sums.n_half[rows, b]
+    half = np.divide(sums.s_half[rows, b], nb[:, None], out=np.zeros_like(mean),
+                     where=nb[:, None] > 0)
+    d2 = (mean - half) ** 2
+    if p.weighting == "relmse":
+        d2 = d2 / (mean ** 2 + RELMSE_EPS)
+    return np.where((n >= 2) & (nb > 0) & (nb < n), d2.sum(axis=1), 0.0)
+
+
+@dataclass
+class NetHistory:
+    """``error: net_half`` with ``net_history``: per pixel, the sum over the levels it has
+    passed (counts 2^j, j >= 1) of that level's net-half error x 2^(history_rate j), and
+    the number of levels. A pixel's estimate at 2^m is their mean x 2^(-history_rate m):
+    every level's error extrapolated to today's count. One level's estimate is one degree
+    of freedom and often exactly 0 on a binary integrand (both halves of a stratified net
+    hold the same count of points inside an edge); the levels before it are not."""
+
+    acc: np.ndarray
+    cnt: np.ndarray
+
+    @classmethod
+    def empty(cls, m: int) -> NetHistory:
+        return cls(np.zeros(m), np.zeros(m, np.int64))
+
+    def record(self, sums: PixelSums, p: PixelAdaptiveParams, which: np.ndarray) -> None:
+        """Record the current level of pixels ``which`` (those at a power of two >= 2)."""
+        n = sums.n
+        at = which & (n >= 2) & ((n & (n - 1)) == 0)
+        if not at.any():
+            return
+        e = _net_half_error(sums, sums.mean(), p)
+        m = np.log2(np.maximum(n, 1).astype(np.float64))
+        self.acc[at] += e[at] * 2.0 ** (p.history_rate * m[at])
+        self.cnt[at] += 1
+
+    def error(self, sums: PixelSums, p: PixelAdaptiveParams) -> np.ndarray:
+        m = np.floor(np.log2(np.maximum(sums.n, 1).astype(np.float64)))
+        return np.where(self.cnt > 0, self.acc / np.maximum(self.cnt, 1)
+                        * 2.0 ** (-p.history_rate * m), 0.0)
+
+    def to_data(self) -> dict:
+        return {"acc": self.acc, "cnt": self.cnt}
+
+    @classmethod
+    def from_data(cls, data: dict) -> NetHistory:
+        return cls(data["acc"].copy(), data["cnt"].copy())
+
+
+def _error(sums: PixelSums, hist: NetHistory | None, p: PixelAdaptiveParams) -> np.ndarray:
+    return pixel_error(sums, p) if hist is None else hist.error(sums, p)
+
+
+def draw_doublings(config: Config, oracle: Oracle, sums: PixelSums, extra: np.ndarray,
+                   base: np.ndarray, counts: dict[str, int], log, hist: NetHistory | None
+                   ) -> int:
+    """:func:`draw` of ``extra`` (n (2^j - 1) each; partial doublings: any), one doubling
+    at a time when ``hist`` is kept, each level recorded (the same points either way)."""
+    if hist is None:
+        return draw(config, oracle, sums, extra, base, counts, log)
+    target = sums.n + extra
+    total = 0
+    while True:
+        step = np.minimum(sums.n, target - sums.n)
+        if step.sum() == 0:
+            return total
+        total += draw(config, oracle, sums, step, base, counts, log)
+        hist.record(sums, config.sampler, step > 0)
 
 
 @njit(cache=True)
@@ -198,6 +338,88 @@ def draw(config: Config, oracle: Oracle, sums: PixelSums, extra: np.ndarray,
     return total
 
 
+def doubling_counts(priority: np.ndarray, n: np.ndarray, share: int, cap: int,
+                    positive: bool = True, skip: bool = False, rate: float = 1.0,
+                    per_sample: bool = True) -> np.ndarray:
+    """``counts: power_of_two``'s round: the extra samples of each pixel, n (2^j - 1) for j
+    doublings. The candidate doublings (pixel i's j-th, while n 2^(j+1) <= ``cap``) are
+    taken by decreasing predicted priority, ``priority`` x 2^(-rate j) (the error falling
+    as n^-rate, ``rate`` 1 being Monte Carlo's, slower than a net's) / 2^j with
+    ``per_sample`` (the cost doubles), ties by pixel and j; a doubling is taken while it
+    fits in what is left of ``share``: the round stops at the first that does not fit, or,
+    with ``skip``, passes over it to cheaper ones. With ``positive``, only pixels of
+    priority > 0. The sum is at most ``share``."""
+    prio = np.where(np.isfinite(priority), priority, 0.0)
+    n = np.asarray(n, np.int64)
+    levels = np.zeros(len(n), np.int64)       # doublings under the cap
+    ok = n > 0
+    levels[ok] = np.floor(np.log2(np.maximum(cap, 1) / n[ok])).astype(np.int64)
+    levels = np.maximum(levels, 0)
+    if positive:
+        levels[prio <= 0] = 0
+    pix = np.repeat(np.arange(len(n)), levels)
+    jj = np.arange(len(pix)) - np.repeat(np.cumsum(levels) - levels, levels)
+    step = 2.0 ** -(rate + (1.0 if per_sample else 0.0))
+    cand = prio[pix] * step ** jj
+    order = np.lexsort((jj, pix, -cand))
+    extra = np.zeros(len(n), np.int64)
+    _take_doublings(pix[order], jj[order], n, int(share), skip, extra)
+    return extra
+
+
+@njit(cache=True)
+def _take_doublings(pix, jj, n, share, skip, extra):
+    """Take the sorted candidate doublings (pixel, j) in order while they fit (see
+    :func:`doubling_counts`); ``extra`` receives n (2^j - 1) per pixel."""
+    done = np.zeros(n.shape[0], np.int64)
+    left = share
+    for k in range(pix.shape[0]):
+        i = pix[k]
+        if done[i] != jj[k]:
+            continue                  # an earlier doubling of this pixel was passed over
+        c = n[i] << jj[k]
+        if c <= left:
+            done[i] += 1
+            extra[i] += c
+            left -= c
+            if left == 0:
+                break
+        elif not skip:
+            break
+
+
+def partial_counts(priority: np.ndarray, n: np.ndarray, left: int, cap: int) -> np.ndarray:
+    """What no doubling can spend: the highest-priority pixels under ``cap`` take the next
+    points of their sequence, at most n - 1 each (less than a doubling), until ``left``
+    is spent; the remainder, if any, fills the room under the cap in index order."""
+    extra = np.zeros(len(n), np.int64)
+    order = np.argsort(-np.where(np.isfinite(priority), priority, 0.0), kind="stable")
+    for i in order:
+        if left <= 0:
+            break
+        k = min(left, max(0, int(n[i]) - 1), cap - int(n[i]))
+        extra[i] = k
+        left -= k
+    for i in range(len(n)):
+        if left <= 0:
+            break
+        k = min(left, cap - int(n[i]) - int(extra[i]))
+        extra[i] += k
+        left -= k
+    return extra
+
+
+def _priority(weight: np.ndarray, n: np.ndarray, p: PixelAdaptiveParams) -> np.ndarray:
+    return weight / np.maximum(n, 1) if p.priority == "per_sample" else weight
+
+
+def _history(config: Config, size: int) -> NetHistory | None:
+    p: PixelAdaptiveParams = config.sampler
+    if p.counts == "power_of_two" and p.error == "net_half" and p.net_history:
+        return NetHistory.empty(size)
+    return None
+
+
 def _base(config: Config, d: int) -> np.ndarray:
     """Unscrambled Sobol points enough for the most samples a pixel can get."""
     return sobol_uint32(1 << max(0, int(np.ceil(np.log2(pixel_cap(config))))), d)
@@ -213,13 +435,22 @@ class PixelAdaptiveSampler(bands.BandTasks):
         counts = sanitize.empty_counts()
         slices = band_slices(config)
         firsts, errors, logs = [], [], []
+        hists: list[NetHistory | None] = []
         for y0, y1 in slices:
-            sums = PixelSums.empty(y0, y1, w)
+            sums = PixelSums.empty(y0, y1, w, sums_splits(config))
             logs.append(sampleset.sample_log(config))
-            draw(config, oracle, sums, np.full(sums.size, n0, np.int64), base, counts,
-                 logs[-1])
+            hist = _history(config, sums.size)
+            if hist is None:
+                draw(config, oracle, sums, np.full(sums.size, n0, np.int64), base, counts,
+                     logs[-1])
+            else:       # 1, then doubling to n0: the same points, every level recorded
+                draw(config, oracle, sums, np.ones(sums.size, np.int64), base, counts,
+                     logs[-1])
+                draw_doublings(config, oracle, sums, np.full(sums.size, n0 - 1, np.int64),
+                               base, counts, logs[-1], hist)
             firsts.append(sums)
-            errors.append(pixel_error(sums, p))
+            hists.append(hist)
+            errors.append(_error(sums, hist, p))
 
         def halo(i: int, top: bool) -> np.ndarray | None:
             j = i - 1 if top else i + 1
@@ -232,10 +463,18 @@ class PixelAdaptiveSampler(bands.BandTasks):
                    for i, (e, s) in enumerate(zip(errors, firsts, strict=True))]
         npix = config.image.width * config.image.height
         caps = np.array([s.size * (pixel_cap(config) - n0) for s in firsts], np.int64)
-        budgets = proportional_counts(np.array(weights), config.total_samples - n0 * npix,
-                                      caps)
+        rest = config.total_samples - n0 * npix
+        if p.counts == "power_of_two":
+            # whole multiples of n0 per band (doublings cost multiples of n0); the remainder
+            # (0 when n0 divides spp) goes to the bands in order, under their caps
+            budgets = proportional_counts(np.array(weights), rest // n0, caps // n0) * n0
+            budgets += proportional_counts(np.zeros(len(caps)), rest - int(budgets.sum()),
+                                           caps - budgets) if rest > budgets.sum() else 0
+        else:
+            budgets = proportional_counts(np.array(weights), rest, caps)
         tasks = [Task(id=i, samples=int(s.n.sum() + budgets[i]),
                       data={"sums": s.to_data(), "budget": int(budgets[i]),
+                            **({} if hists[i] is None else {"hist": hists[i].to_data()}),
                             "halo_top": halo(i, True), "halo_bottom": halo(i, False),
                             **({} if logs[i] is None else
                                {sampleset.FIRST_PASS: logs[i].record(len(oracle.dimensions))})})
@@ -249,10 +488,30 @@ class PixelAdaptiveSampler(bands.BandTasks):
         p: PixelAdaptiveParams = config.sampler
         sums = PixelSums.from_data(task.data["sums"])
         base = _base(config, len(oracle.dimensions))
-        cap, n0 = pixel_cap(config), first_spp(config)
+        n0 = first_spp(config)
         counts = sanitize.empty_counts()
-        evaluations = 0
         log = sampleset.task_log(config, task)      # the first pass, from the plan
+        if p.counts == "power_of_two":
+            evaluations, partial = self._doublings(config, task, oracle, sums, base, counts,
+                                                   log)
+        else:
+            evaluations, partial = self._rounds(config, task, oracle, sums, base, counts,
+                                                log), 0
+        stats = {"max_pixel_spp": int(sums.n.max()) if sums.size else 0,
+                 "adapted_pixels": int(np.count_nonzero(sums.n > n0)),
+                 "partial_samples": int(partial)}
+        return TaskResult(id=task.id, window=(sums.y0, sums.y1, 0, sums.width),
+                          channels=sums.channels(), samples=int(sums.n.sum()),
+                          evaluations=evaluations, seconds=time.perf_counter() - t0,
+                          stats=stats, sanitized=counts,
+                          sample_record=None if log is None else
+                          log.record(len(oracle.dimensions)))
+
+    def _rounds(self, config, task, oracle, sums, base, counts, log) -> int:
+        """The default: ``rounds`` equal shares, in proportion to the funding error."""
+        p: PixelAdaptiveParams = config.sampler
+        cap, n0 = pixel_cap(config), first_spp(config)
+        evaluations = 0
         for r, share in enumerate(proportional_counts(np.ones(p.rounds), task.data["budget"])):
             if share == 0:
                 continue
@@ -261,19 +520,55 @@ class PixelAdaptiveSampler(bands.BandTasks):
                                    task.data["halo_top"], task.data["halo_bottom"])
             extra = proportional_counts(weight, int(share), cap - sums.n)
             evaluations += draw(config, oracle, sums, extra, base, counts, log)
-        stats = {"max_pixel_spp": int(sums.n.max()) if sums.size else 0,
-                 "adapted_pixels": int(np.count_nonzero(sums.n > n0))}
-        return TaskResult(id=task.id, window=(sums.y0, sums.y1, 0, sums.width),
-                          channels=sums.channels(), samples=int(sums.n.sum()),
-                          evaluations=evaluations, seconds=time.perf_counter() - t0,
-                          stats=stats, sanitized=counts,
-                          sample_record=None if log is None else
-                          log.record(len(oracle.dimensions)))
+        return evaluations
+
+    def _doublings(self, config, task, oracle, sums, base, counts, log) -> tuple[int, int]:
+        """``counts: power_of_two``: rounds of doublings (see the module docstring); returns
+        (samples evaluated, of which partial doublings)."""
+        p: PixelAdaptiveParams = config.sampler
+        cap, n0 = pixel_cap(config), first_spp(config)
+        left = int(task.data["budget"])
+        evaluations, r = 0, 0
+        hist = NetHistory.from_data(task.data["hist"]) if "hist" in task.data else None
+
+        def priority(r: int) -> np.ndarray:
+            weight = funding_error(_error(sums, hist, p), sums.n, n0, sums.width, p,
+                                   p.first_dilation if r == 0 else 3,
+                                   task.data["halo_top"], task.data["halo_bottom"])
+            return _priority(weight, sums.n, p)
+
+        while left > 0:
+            # an equal share of what is left over the rounds left (all of it after them)
+            share = left if r >= p.rounds - 1 else -(-left // (p.rounds - r))
+            share = -(-share // n0) * n0
+            prio = priority(r)
+            kw = {"rate": p.predicted_rate, "per_sample": p.priority == "per_sample"}
+            # by predicted priority while the doublings fit the share; then (the end of
+            # the budget) over those that do not fit, then over pixels without an error
+            extra = doubling_counts(prio, sums.n, min(share, left), cap, **kw)
+            if extra.sum() == 0:
+                extra = doubling_counts(prio, sums.n, left, cap, skip=True, **kw)
+            if extra.sum() == 0:
+                extra = doubling_counts(prio, sums.n, left, cap, positive=False, skip=True,
+                                        **kw)
+            if extra.sum() == 0:
+                break
+            evaluations += draw_doublings(config, oracle, sums, extra, base, counts, log,
+                                          hist)
+            left -= int(extra.sum())
+            r += 1
+        partial = 0
+        if left > 0:
+            extra = partial_counts(priority(r), sums.n, left, cap)
+            partial = draw(config, oracle, sums, extra, base, counts, log)
+            evaluations += partial
+        return evaluations, partial
 
     def combine_stats(self, results: list[TaskResult], plan: Plan) -> dict:
         s = dict(plan.stats)
         s["max_pixel_spp"] = max((r.stats["max_pixel_spp"] for r in results), default=0)
         s["adapted_pixels"] = int(sum(r.stats["adapted_pixels"] for r in results))
+        s["partial_samples"] = int(sum(r.stats.get("partial_samples", 0) for r in results))
         return s
 
 
