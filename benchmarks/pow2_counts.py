@@ -8,6 +8,7 @@ per-seed ratios. One render at a time.
 
     .venv/bin/python benchmarks/pow2_counts.py [--cases gaussian,edge] [--spps 4,16,64]
         [--seeds 8] [--variants sobol,pixel_adaptive,pow2_half,pow2_net]
+        [--against sobol,pixel_adaptive]
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ VARIANTS = {
     "pow2_net_err": PA + [("sampler.counts", "power_of_two"), ("sampler.error", "net_half"),
                           ("sampler.priority", "error")],
     "kdpar": [("sampler.type", "kdpar")],
+    "kdpar_pow2": [("sampler.type", "kdpar"), ("sampler.counts", "power_of_two")],
 }
 DEFAULT_CASES = ("gaussian,edge,moving_edge,defocused_edge,soft_shadow,disc,spike,"
                  "three_balls,billiards")
@@ -46,6 +48,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed0", type=int, default=0)
     ap.add_argument("--size", type=int, default=64)
     ap.add_argument("--variants", default="sobol,pixel_adaptive,pow2_half,pow2_net")
+    ap.add_argument("--against", default="sobol,pixel_adaptive",
+                    help="the variants every other one is divided by")
     ap.add_argument("--set", action="append", default=[], metavar="VARIANT:KEY=VALUE",
                     help="an extra override of one variant (repeatable)")
     args = ap.parse_args(argv)
@@ -62,7 +66,7 @@ def main(argv: list[str] | None = None) -> int:
     seeds = list(range(args.seed0, args.seed0 + args.seeds))
     t0 = time.perf_counter()
     got: dict = {}
-    base = [v for v in ("sobol", "pixel_adaptive") if v in variants]
+    base = [v for v in args.against.split(",") if v in variants]
     mine = [v for v in variants if v not in base]
     head = ("| case | spp | " + " | ".join(f"{v} relMSE" for v in variants) + " | "
             + " | ".join(f"{m} / {o}" for m in mine for o in base) + " |")

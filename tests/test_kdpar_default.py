@@ -174,3 +174,20 @@ def test_three_balls_full_size_seed_5_has_no_non_finite_pixel(root):
     # before the fix: dozens of black pixels along x = 202 where Sobol sees the lit wall
     assert not ((r.image.sum(-1) == 0) & (sobol.sum(-1) > 0.1)).any()
 
+
+
+def test_power_of_two_counts_option():
+    """``counts: power_of_two`` (a prototype, default off): exact N_T, every pixel's count a
+    power of two where the budget allows (one subspace in 2-D at 16 spp: all), and on the
+    smooth gaussian a relMSE below Sobol's (the default is 7x Sobol's there)."""
+    from tests.helpers import function_config
+
+    cfg = function_config("gaussian", 64, 64, 16, sampler={"type": "kdpar",
+                                                           "counts": "power_of_two"})
+    res = render(cfg)
+    n = res.aovs["spp"].astype(np.int64)
+    assert res.stats["samples"] == n.sum() == 64 * 64 * 16
+    assert np.all((n > 0) & ((n & (n - 1)) == 0))
+    sob = render(function_config("gaussian", 64, 64, 16, sampler="sobol"))
+    assert res.stats["metrics"]["relmse"] < 0.5 * sob.stats["metrics"]["relmse"]
+    assert res.stats["metrics"]["relmse"] < 2.0e-8

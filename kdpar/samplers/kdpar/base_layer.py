@@ -24,12 +24,13 @@ from kdpar import seeding
 from kdpar.samplers.sobol import scrambled_points, sobol_uint32
 
 
-def base_spp(spp: int, fraction: float, least: int = 1) -> int:
+def base_spp(spp: int, fraction: float, least: int = 1, power_of_two: bool = False) -> int:
     """``b``: base points per pixel for ``fraction`` of the budget, at least ``least`` (0:
-    no base layer)."""
+    no base layer); with ``power_of_two`` rounded down to a power of two."""
     if fraction <= 0.0:
         return 0
-    return int(min(spp, max(least, math.floor(fraction * spp + 0.5))))
+    b = int(min(spp, max(least, math.floor(fraction * spp + 0.5))))
+    return 1 << (b.bit_length() - 1) if power_of_two else b
 
 
 def points_of(ids: np.ndarray, b: int, seed: int, width: int, height: int,

@@ -75,6 +75,9 @@ class KdparParams(PluginParams):
                                   description="shrinkage of a leaf's variance to its parent's")
     max_factor: float = Field(default=16.0, ge=1.0,
                               description="a pixel gets at most this x spp samples")
+    counts: Literal["any", "power_of_two"] = Field(
+        default="any", description="power_of_two: a pixel's count stays a power of two of "
+        "its sequence (stages of doublings, pixel_adaptive's option; prototype)")
     rho: float = Field(default=0.5, gt=0.0, le=1.0, description="eq. 4 rho")
     nonimage_extent: float = Field(default=4.0, gt=0.0,
                                    description="pixel units a non-image dimension spans")
@@ -161,7 +164,8 @@ class KdparParams(PluginParams):
         per_sub = n_t / subspace_count(n_t, d, p.omega, p.M_c) * 2.0
         main = n_t * p.initial_fraction_max * per_sample
         if p.budgets == "base_pass":
-            b = base_spp(config.samples.spp, p.base_fraction, p.base_min)
+            b = base_spp(config.samples.spp, p.base_fraction, p.base_min,
+                         p.counts == "power_of_two")
             main += b * config.image.width * config.image.height * per_sample
         return int(min(per_sub, n_t) * (per_sample + 2.0 * per_node) + main)
 

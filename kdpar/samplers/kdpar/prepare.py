@@ -84,7 +84,7 @@ def prepare(config: Config, oracle: Oracle) -> Prepared:
     tree = Tree(np.zeros(d), np.ones(d), cap, scale, prm, n_samples=n_i + 16,
                 n_nodes=4 * (n_i // max(cap // 2, 1)) + 16)
     counts = sanitize.empty_counts()
-    b = base_spp(config.samples.spp, p.base_fraction, p.base_min)
+    b = base_spp(config.samples.spp, p.base_fraction, p.base_min, p.counts == "power_of_two")
     ids = None
     if b > 0:
         tree.a.snap[:2] = (w, h)        # subspaces of whole pixels, where the splits allow

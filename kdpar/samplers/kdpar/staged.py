@@ -157,6 +157,79 @@ def sequences(lo: np.ndarray, hi: np.ndarray, window: tuple[int, int, int, int],
     return Sequences(owned, np.zeros(len(owned), np.int64), int(base), base_keys, own_keys)
 
 
+class _StatsView:
+    """:class:`PixelStats` as the ``pixel_adaptive`` net-half helpers read a
+    :class:`~kdpar.samplers.allocation.PixelSums` (n, n_half, s_half, mean())."""
+
+    def __init__(self, stats: PixelStats):
+        self.n, self.n_half, self.s_half, self._s = stats.n, stats.nh, stats.sh, stats.s
+
+    def mean(self) -> np.ndarray:
+        return np.divide(self._s, self.n[:, None], out=np.zeros_like(self._s),
+                         where=self.n[:, None] > 0)
+
+
+def _net_params():
+    from kdpar.samplers.pixel_adaptive import PixelAdaptiveParams
+
+    return PixelAdaptiveParams(type="pixel_adaptive", counts="power_of_two",
+                               error="net_half")
+
+
+def _add_in_octaves(stats: PixelStats, pts: np.ndarray, rgb: np.ndarray, seq: np.ndarray,
+                    win: tuple, window: tuple, w: int, h: int, hist, pa) -> None:
+    """``counts: power_of_two``: add samples to the pixel stats octave by octave of their
+    sequence index (0, 1, 2-3, 4-7, ...), recording each pixel's net-half error at every
+    power of two it passes (``pixel_adaptive.NetHistory``): the same sums as one
+    :func:`._staged.add_pixel_stats`, in another order."""
+    seq = np.asarray(seq, np.int64)
+    octave = np.zeros(len(seq), np.int64)
+    pos = seq > 0
+    octave[pos] = np.floor(np.log2(seq[pos].astype(np.float64))).astype(np.int64) + 1
+    for j in range(int(octave.max()) + 1 if len(seq) else 0):
+        m = octave == j
+        if not m.any():
+            continue
+        S.add_pixel_stats(stats, pts[m], rgb[m], seq[m], win)
+        touched = np.zeros(len(stats.n), bool)
+        touched[window_pixels(pts[m], w, h, window)] = True
+        hist.record(_StatsView(stats), pa, touched)
+
+
+def _pow2_stage_counts(prio: np.ndarray, n: np.ndarray, left: int, s: int, stages: int,
+                       b: int, cap: int) -> tuple[np.ndarray, int]:
+    """``counts: power_of_two``: a stage's darts per pixel, doublings (``pixel_adaptive``'s
+    :func:`~kdpar.samplers.pixel_adaptive.doubling_counts`) for an equal share of what is
+    left over the stages left; the last stage spends all of it: doublings in order, then
+    those that fit, then pixels without an error, then partial doublings. Returns
+    (darts, of which partial)."""
+    from kdpar.samplers.pixel_adaptive import doubling_counts, partial_counts
+
+    last = s == stages - 1
+    share = left if last else -(-left // (stages - s))
+    share = min(left, -(-share // max(b, 1)) * max(b, 1))
+    extra = doubling_counts(prio, n, share, cap)
+    if extra.sum() == 0:
+        extra = doubling_counts(prio, n, share, cap, skip=True)
+    if extra.sum() == 0:
+        extra = doubling_counts(prio, n, share, cap, positive=False, skip=True)
+    partial = 0
+    if last:
+        for positive in (True, False):
+            rem = left - int(extra.sum())
+            if rem <= 0:
+                break
+            n2 = n + extra
+            extra = extra + doubling_counts(prio * (n / np.maximum(n2, 1)) ** 2, n2, rem, cap,
+                                            positive=positive, skip=True)
+        rem = left - int(extra.sum())
+        if rem > 0:
+            more = partial_counts(prio, n + extra, rem, cap)
+            partial = int(more.sum())
+            extra = extra + more
+    return extra, partial
+
+
 def refine_staged(config: Config, task: Task, oracle: Oracle) -> Staged:
     """Run the stratified section 5 on one subspace (see the module docstring)."""
     t0 = time.perf_counter()
@@ -210,12 +283,27 @@ def refine_staged(config: Config, task: Task, oracle: Oracle) -> Staged:
     y0, y1, x0, x1 = window = pixel_window(lo, hi, w, h)
     win = (x0, y0, x1 - x0, y1 - y0, w, h)
     npx = (x1 - x0) * (y1 - y0)
+    pow2 = p.counts == "power_of_two"
+    cap_total = int(p.max_factor * config.samples.spp)
+    k_half = max(HALF_BUFFERS, cap_total.bit_length()) if pow2 else HALF_BUFFERS
     stats = PixelStats(np.zeros(npx, np.int64), np.zeros((npx, 3)),
-                       np.zeros((npx, HALF_BUFFERS), np.int64),
-                       np.zeros((npx, HALF_BUFFERS, 3)))
+                       np.zeros((npx, k_half), np.int64),
+                       np.zeros((npx, k_half, 3)))
     n_base = tree.n_samples
-    S.add_pixel_stats(stats, tree.a.pts[:n_base], tree.a.rgb[:n_base], tree.a.seq[:n_base],
-                      win)
+    if pow2:
+        from kdpar.samplers.pixel_adaptive import NetHistory
+
+        pa = _net_params()
+        hist = NetHistory.empty(npx)
+        b0 = max(int(data["base"]), 1)
+        cap_total = max(config.samples.spp, b0 << max(0, (cap_total // b0).bit_length() - 1))
+        _add_in_octaves(stats, tree.a.pts[:n_base], tree.a.rgb[:n_base],
+                        tree.a.seq[:n_base], win, window, w, h, hist, pa)
+        left = int(data["budget"])
+        partial_total = 0
+    else:
+        S.add_pixel_stats(stats, tree.a.pts[:n_base], tree.a.rgb[:n_base],
+                          tree.a.seq[:n_base], win)
     err = np.zeros(npx)
     ratio = np.zeros((npx, p.stages))
     uniform = np.zeros((npx, p.stages))
@@ -228,8 +316,10 @@ def refine_staged(config: Config, task: Task, oracle: Oracle) -> Staged:
     seq = sequences(lo, hi, window, w, h, d, int(data["base"]), config.seed, task.id)
     mix = warp_mix(p, config.samples.spp, d)
     for s, budget in enumerate(stage_budgets(int(data["budget"]), p.stages)):
-        if budget <= 0:
+        if budget <= 0 and not pow2:
             continue
+        if pow2 and left <= 0:
+            break
         leaves = tree.leaves()
         # inside a pixel, darts follow the leaves' spread (Neyman: density ~ sigma)
         sig2 = np.zeros(tree.n_nodes)
@@ -241,10 +331,13 @@ def refine_staged(config: Config, task: Task, oracle: Oracle) -> Staged:
         # across pixels, by each pixel's funding error (the base pass's at the first stage):
         # Cycles' half-buffer estimate (unweighted: the warped share is small), dilated
         n_now = stats.n
-        S.pixel_errors(stats, RELMSE_EPS, err)
+        if pow2:        # the net-half error of every level passed (pixel_adaptive's option)
+            err = hist.error(_StatsView(stats), pa)
+        else:
+            S.pixel_errors(stats, RELMSE_EPS, err)
         if s == 0:
             first_err = max(float(err.mean()), 1e-300)
-        if s == 0 and "funding" in data:
+        if s == 0 and "funding" in data and not pow2:
             fund = np.asarray(data["funding"]).ravel()
         else:
             # the ring around the window holds the neighbours' first-pass errors; they have
@@ -255,9 +348,18 @@ def refine_staged(config: Config, task: Task, oracle: Oracle) -> Staged:
             fund = dilated(err.reshape(y1 - y0, x1 - x0), n_now.reshape(y1 - y0, x1 - x0),
                            max(int(data["base"]), 1), FIRST_DILATION if s == 0 else 3,
                            halo).ravel()
-        cap = np.maximum(int(p.max_factor * config.samples.spp) - n_now, 0)
-        n_pix = proportional_counts(fund, budget, cap) if cap.sum() >= budget \
-            else proportional_counts(fund, budget)
+        if pow2:
+            n_pix, part = _pow2_stage_counts(fund / np.maximum(n_now, 1), n_now.copy(), left,
+                                             s, p.stages, int(data["base"]), cap_total)
+            budget = int(n_pix.sum())
+            left -= budget
+            partial_total += part
+            if budget == 0:
+                continue
+        else:
+            cap = np.maximum(int(p.max_factor * config.samples.spp) - n_now, 0)
+            n_pix = proportional_counts(fund, budget, cap) if cap.sum() >= budget \
+                else proportional_counts(fund, budget)
         # a pixel's darts follow (1 - mix) q_L + mix a_P / vol (both integrate to a_P over
         # the pixel): the stage's realised density there is n_P / a_P times that
         ratio[:, s] = np.divide(n_pix, alloc, out=np.zeros(npx), where=alloc > 0)
@@ -276,7 +378,11 @@ def refine_staged(config: Config, task: Task, oracle: Oracle) -> Staged:
                                 counts)
             idx = tree.add_samples(pts[k:k + BATCH], REAL, rgb, aux)
             tree.a.seq[idx] = pseq[k:k + BATCH]
-            S.add_pixel_stats(stats, pts[k:k + BATCH], rgb, pseq[k:k + BATCH], win)
+            if pow2:
+                _add_in_octaves(stats, pts[k:k + BATCH], rgb, pseq[k:k + BATCH], win,
+                                window, w, h, hist, pa)
+            else:
+                S.add_pixel_stats(stats, pts[k:k + BATCH], rgb, pseq[k:k + BATCH], win)
         evaluations += budget
     tree.refresh()                      # eq. 5 of the final leaves, for the error AOV
     return Staged(tree, window, ratio, uniform, evaluations, time.perf_counter() - t0, counts)
