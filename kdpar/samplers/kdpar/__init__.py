@@ -32,6 +32,9 @@ parameter                 default     paper       path   meaning
                                                          high-variance leaves at 4 spp (x 4/spp)
 ``variance_prior``        4.0                     D      a leaf's variance shrunk to its parent's
 ``max_factor``            16.0                    D      a pixel gets at most this x spp samples
+``counts``                any                     D      power_of_two: every pixel's count a power
+                                                         of two of its sequence (prototype,
+                                                         docs/power_of_two.md)
 ``nonimage_extent``       4.0                     both   pixel units a non-image dimension spans
 ``rho``                   0.5                     P      eq. 4 rho (and eq. 4's border width)
 ``dart_tries``            8                       P      Poisson candidates, then the best one
