@@ -10,15 +10,17 @@
 * Fig. 9: dragon_dof at 128 x 128, 4 spp: omega against whole-tree peak RSS and the number of
   subspaces; rho against rejected darts and relMSE;
 * equal time: the Fig. 8 scenes with ``oracle.cost_us: 20`` on 2 workers, kdpar against
-  sobol at equal wall time.
+  sobol at equal wall time; ``equal_time_tracer``: the same with the tracer alone, at
+  256 x 256.
 
 Quality renders go through :func:`kdpar.sweep.run_sweep` (references rendered once from the
 reference stream and cached by scene key; finished runs reused when rerun), timing renders
 through ``kdpar render`` subprocesses. Everything lands in ``out/bench/`` and the tables and
 plots in docs/RESULTS.md and docs/images/results/.
 
-    .venv/bin/python benchmarks/results.py [--quick] [--only fig6,fig8,fig9,equal_time]
-                                           [--seeds 8] [--out out/bench]
+    .venv/bin/python benchmarks/results.py [--quick]
+        [--only fig6,fig8,fig9,equal_time,equal_time_tracer] [--seeds 8] [--out out/bench]
+        [--doc docs/RESULTS.md]
 
 ``--quick`` checks the whole pipeline in minutes at toy sizes and 2 seeds: its numbers are not
 results.
@@ -27,6 +29,7 @@ results.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import logging
 import math
@@ -320,49 +323,80 @@ def fig9(args) -> list[str]:
 # -- equal time ---------------------------------------------------------------------------
 
 def equal_time(args) -> list[str]:
-    size = 32 if args.quick else 128
+    """The trade issue's row: every sample costs 20 us on top of the tracer (128 x 128)."""
+    return equal_time_at(args, 20, 32 if args.quick else 128, "Target <= 0.5.")
+
+
+# kdpar with the power-of-two counts (docs/power_of_two.md), beside the default
+POW2 = ("kdpar counts=power_of_two", ["sampler.type=kdpar", "sampler.counts=power_of_two"])
+
+
+def equal_time_tracer(args) -> list[str]:
+    """Issue 13's row: the embedded tracer alone (256 x 256, where start-up is a smaller
+    part of each render than at 128), with kdpar's power-of-two counts beside it."""
+    return equal_time_at(args, 0, 32 if args.quick else 256, "Target <= 1.0 (issue 13).",
+                         [POW2])
+
+
+def _at_time(curve: list, t: float) -> tuple[float | None, str]:
+    """A line's relMSE at wall time ``t`` read off its own curve (``<=`` its best when all
+    of it finished sooner; None when its fastest render took longer)."""
+    at = interpolate(curve, t)
+    if at is None and curve and t > max(q.wall_mean for q in curve):
+        return min(q.err_mean for q in curve), "<= "
+    return at, ""
+
+
+def equal_time_at(args, cost_us: float, size: int, target: str,
+                  extra: list[tuple[str, list[str]]] = ()) -> list[str]:
     ladder = [2, 4] if args.quick else [2, 4, 8, 16, 32]
     kd_ladder = [1, *ladder]  # kdpar costs more per sample: its curve starts lower
     lines_img: list[str] = []
-    lines = ["## Equal time: kdpar vs sobol with `oracle.cost_us: 20` (2 workers)", "",
+    tag = "equal_time" if cost_us == 20 else f"equal_time_cost{cost_us:g}"
+    cost = (f"each sample costing {cost_us:g} us of CPU on top of the tracer" if cost_us
+            else "the embedded tracer alone (no added cost)")
+    kd_lines = [("kdpar", ["sampler.type=kdpar"]), *extra]
+    head = "".join(f" {name} relMSE at that time | ratio |" for name, _ in kd_lines)
+    lines = [f"## Equal time: kdpar vs sobol with `oracle.cost_us: {cost_us:g}` (2 workers)",
+             "",
              f"{size} x {size}, seeds 0-{args.seeds - 1}; every render on a process pool of 2 "
-             "workers, each sample costing 20 us of CPU on top of the tracer; wall time is "
+             f"workers, {cost}; wall time is "
              "the render's own (stats.json `wall_s`, pool start-up included). At each Sobol "
              "point (its mean wall time over seeds), kdpar's relMSE is read off its own "
              "curve (log-log along its Pareto front of mean wall time vs mean relMSE); the "
-             "ratio is kdpar / sobol there. Target <= 0.5.", "",
-             "| scene | sobol spp | wall s | sobol relMSE | kdpar relMSE at that time | "
-             "ratio |", "|---|---|---|---|---|---|"]
+             f"ratio is kdpar / sobol there. {target}", "",
+             f"| scene | sobol spp | wall s | sobol relMSE |{head}",
+             "|---|---|---|---|" + "---|---|" * len(kd_lines)]
     for scene in SCENES8:
         common = [("image.width", size), ("image.height", size), *POOL]
-        res = sweep(f"equal_time_{scene}", scene, [
+        res = sweep(f"{tag}_{scene}", scene, [
             "sampler.type=sobol", f"samples.spp={','.join(map(str, ladder))}",
-            "oracle.cost_us=20"], args.seeds, common, args)
-        res += sweep(f"equal_time_{scene}_kdpar", scene, [
-            "sampler.type=kdpar", f"samples.spp={','.join(map(str, kd_ladder))}",
-            "oracle.cost_us=20"], args.seeds, common, args)
+            f"oracle.cost_us={cost_us:g}"], args.seeds, common, args)
         pts = points(res, "relmse")
-        kd = [p for p in pts if p.line == "kdpar"]
-        slowest = max((q.wall_mean for q in kd), default=0.0)
-        best = min((q.err_mean for q in kd), default=math.nan)
+        curves = {}
+        for k, (name, vary) in enumerate(kd_lines):
+            got = sweep(f"{tag}_{scene}_kdpar" + (f"_{k}" if k else ""), scene, [
+                *vary, f"samples.spp={','.join(map(str, kd_ladder))}",
+                f"oracle.cost_us={cost_us:g}"], args.seeds, common, args)
+            # one value per axis is no line of its own in a sweep: named here
+            curves[name] = [dataclasses.replace(q, line=name) for q in points(got, "relmse")]
+            pts += curves[name]
         for p in (p for p in pts if p.line == "sobol"):
-            at, bound = interpolate(kd, p.wall_mean), ""
-            if at is None and p.wall_mean > slowest:
-                at, bound = best, "<= "  # kdpar finished sooner: its best is an upper bound
-            if at is None:
-                lines.append(f"| {scene} | {p.spp} | {p.wall_mean:.3g} | {p.err_mean:.4g} | "
-                             "- | kdpar's fastest render took longer |")
-                continue
-            lines.append(f"| {scene} | {p.spp} | {p.wall_mean:.3g} | {p.err_mean:.4g} | "
-                         f"{bound}{at:.4g} | {bound}{at / p.err_mean:.2f} |")
+            row = f"| {scene} | {p.spp} | {p.wall_mean:.3g} | {p.err_mean:.4g} |"
+            for name in curves:
+                at, bound = _at_time(curves[name], p.wall_mean)
+                row += (" - | fastest render took longer |" if at is None else
+                        f" {bound}{at:.4g} | {bound}{at / p.err_mean:.2f} |")
+            lines.append(row)
         IMAGES.mkdir(parents=True, exist_ok=True)
-        plot_curves(pts, "relmse", "wall", IMAGES / f"equal_time_{scene}.png")
-        lines_img.append(f"![{scene}](images/results/equal_time_{scene}.png)")
-        print(f"equal_time {scene} done", flush=True)
+        plot_curves(pts, "relmse", "wall", IMAGES / f"{tag}_{scene}.png")
+        lines_img.append(f"![{scene}](images/results/{tag}_{scene}.png)")
+        print(f"{tag} {scene} done", flush=True)
     return lines + ["", *lines_img, ""]
 
 
-SECTIONS = {"fig6": fig6, "fig8": fig8, "fig9": fig9, "equal_time": equal_time}
+SECTIONS = {"fig6": fig6, "fig8": fig8, "fig9": fig9, "equal_time": equal_time,
+            "equal_time_tracer": equal_time_tracer}
 
 
 def main() -> None:
@@ -372,6 +406,7 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, default=None)
     ap.add_argument("--reference-spp", type=int, default=None)
     ap.add_argument("--out", type=Path, default=ROOT / "out" / "bench")
+    ap.add_argument("--doc", type=Path, default=DOC, help="the Markdown file written")
     args = ap.parse_args()
     args.seeds = args.seeds or (2 if args.quick else 8)
     args.reference_spp = args.reference_spp or (256 if args.quick else 1024)
@@ -404,8 +439,8 @@ def write_doc(args, rev: str, load0: str, t0: float, body: list[str]) -> None:
     if args.quick:
         head += ["**QUICK RUN: toy sizes and 2 seeds, a smoke test of the pipeline, not "
                  "results.**", ""]
-    DOC.write_text("\n".join(head + body))
-    print(f"wrote {DOC} in {(time.perf_counter() - t0) / 60:.1f} min", flush=True)
+    args.doc.write_text("\n".join(head + body))
+    print(f"wrote {args.doc} in {(time.perf_counter() - t0) / 60:.1f} min", flush=True)
 
 
 if __name__ == "__main__":
