@@ -334,8 +334,10 @@ POW2 = ("kdpar counts=power_of_two", ["sampler.type=kdpar", "sampler.counts=powe
 def equal_time_tracer(args) -> list[str]:
     """Issue 13's row: the embedded tracer alone (256 x 256, where start-up is a smaller
     part of each render than at 128), with kdpar's power-of-two counts beside it."""
+    # Sobol's ladder goes on to 128 spp: with the tracer alone kdpar's renders take longer
+    # than Sobol's at 32 spp, and a comparison needs Sobol's curve at those times too
     return equal_time_at(args, 0, 32 if args.quick else 256, "Target <= 1.0 (issue 13).",
-                         [POW2])
+                         [POW2], sobol_more=[] if args.quick else [64, 128])
 
 
 def _at_time(curve: list, t: float) -> tuple[float | None, str]:
@@ -348,7 +350,8 @@ def _at_time(curve: list, t: float) -> tuple[float | None, str]:
 
 
 def equal_time_at(args, cost_us: float, size: int, target: str,
-                  extra: list[tuple[str, list[str]]] = ()) -> list[str]:
+                  extra: list[tuple[str, list[str]]] = (),
+                  sobol_more: list[int] = ()) -> list[str]:
     ladder = [2, 4] if args.quick else [2, 4, 8, 16, 32]
     kd_ladder = [1, *ladder]  # kdpar costs more per sample: its curve starts lower
     lines_img: list[str] = []
@@ -370,7 +373,7 @@ def equal_time_at(args, cost_us: float, size: int, target: str,
     for scene in SCENES8:
         common = [("image.width", size), ("image.height", size), *POOL]
         res = sweep(f"{tag}_{scene}", scene, [
-            "sampler.type=sobol", f"samples.spp={','.join(map(str, ladder))}",
+            "sampler.type=sobol", f"samples.spp={','.join(map(str, [*ladder, *sobol_more]))}",
             f"oracle.cost_us={cost_us:g}"], args.seeds, common, args)
         pts = points(res, "relmse")
         curves = {}
