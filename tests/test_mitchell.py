@@ -6,13 +6,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from kdpar.executors.process import ProcessParams
 from kdpar.render import render
 from kdpar.samplers import bands
 from kdpar.samplers.mitchell import contrast_flags, jittered_points
 from kdpar.worker import build_oracle
 from tests.helpers import function_config
-from tests.support.render_util import assert_bit_identical, render_to
+from tests.support.render_util import serial_and_pool_agree
 
 
 @pytest.mark.parametrize(("w", "h", "spp", "fn"), [
@@ -74,9 +73,5 @@ def test_beats_random_on_an_edge():
 def test_bands_and_executors_are_bit_identical(tmp_path, monkeypatch):
     monkeypatch.setattr(bands, "SAMPLES_PER_BAND", 32 * 8 * 4)
     cfg = function_config("soft_shadow", 32, 32, 8, sampler="mitchell", seed=3)
-    buf, exr, stats = render_to(cfg, tmp_path / "s")
+    stats, _ = serial_and_pool_agree(cfg, tmp_path)
     assert stats["tasks"] == 8 and stats["samples"] == 32 * 32 * 8
-    pool = cfg.replace(executor=ProcessParams(type="process", workers=2))
-    buf2, exr2, _ = render_to(pool, tmp_path / "p")
-    assert_bit_identical(buf, buf2)
-    assert_bit_identical(exr, exr2)

@@ -10,7 +10,6 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from kdpar import sanitize
-from kdpar.executors.process import ProcessParams
 from kdpar.render import render
 from kdpar.samplers import bands
 from kdpar.samplers.allocation import PixelSums, proportional_counts
@@ -18,7 +17,7 @@ from kdpar.samplers.pixel_adaptive import doubling_counts, draw, first_spp
 from kdpar.samplers.sobol import sobol_points, sobol_uint32
 from kdpar.worker import build_oracle
 from tests.helpers import function_config
-from tests.support.render_util import assert_bit_identical, render_to
+from tests.support.render_util import assert_bit_identical, serial_and_pool_agree
 from tests.support.scene_refs import scene_config_and_reference
 
 
@@ -119,14 +118,10 @@ def test_bands_and_executors_are_bit_identical(tmp_path, monkeypatch):
     executor and a pool of 2 give the same pixels."""
     monkeypatch.setattr(bands, "SAMPLES_PER_BAND", 32 * 8 * 4)
     cfg = function_config("moving_edge", 32, 32, 8, sampler="pixel_adaptive", seed=3)
-    buf, exr, stats = render_to(cfg, tmp_path / "s")
+    stats, stats2 = serial_and_pool_agree(cfg, tmp_path)
     assert stats["tasks"] == 8
     assert stats["samples"] == 32 * 32 * 8
-    pool = cfg.replace(executor=ProcessParams(type="process", workers=2))
-    buf2, exr2, stats2 = render_to(pool, tmp_path / "p")
     assert stats2["executor"] == "process"
-    assert_bit_identical(buf, buf2)
-    assert_bit_identical(exr, exr2)
     # the budget really moved between bands: edge rows hold more than flat ones would
     assert stats["sampler_stats"]["max_pixel_spp"] > 8
 
@@ -301,12 +296,8 @@ def test_doubling_counts_order_fit_and_skip():
 def test_power_of_two_bands_are_bit_identical_and_exact(tmp_path, monkeypatch):
     monkeypatch.setattr(bands, "SAMPLES_PER_BAND", 32 * 8 * 4)
     cfg = function_config("moving_edge", 32, 32, 8, sampler=POW2, seed=3)
-    buf, exr, stats = render_to(cfg, tmp_path / "s")
+    stats, _ = serial_and_pool_agree(cfg, tmp_path)
     assert stats["tasks"] == 8 and stats["samples"] == 32 * 32 * 8
-    pool = cfg.replace(executor=ProcessParams(type="process", workers=2))
-    buf2, exr2, _ = render_to(pool, tmp_path / "p")
-    assert_bit_identical(buf, buf2)
-    assert_bit_identical(exr, exr2)
 
 
 def test_power_of_two_pixels_are_sobol_nets():

@@ -44,3 +44,16 @@ def render_to(cfg, out: Path, **kw: Any) -> tuple[np.ndarray, np.ndarray, dict]:
 def assert_bit_identical(a: np.ndarray, b: np.ndarray) -> None:
     assert a.dtype == b.dtype and a.shape == b.shape
     assert a.tobytes() == b.tobytes()
+
+
+def serial_and_pool_agree(cfg, tmp: Path) -> tuple[dict, dict]:
+    """Render ``cfg`` on its executor and on a process pool of 2: the radiance buffers and
+    the EXRs must be bit-identical. Returns both renders' stats."""
+    from kdpar.executors.process import ProcessParams
+
+    buf, exr, stats = render_to(cfg, tmp / "s")
+    buf2, exr2, stats2 = render_to(cfg.replace(executor=ProcessParams(type="process",
+                                                                      workers=2)), tmp / "p")
+    assert_bit_identical(buf, buf2)
+    assert_bit_identical(exr, exr2)
+    return stats, stats2
