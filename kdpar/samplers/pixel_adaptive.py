@@ -54,26 +54,26 @@ The scheme:
    proportion to the funding error, every pixel under its cap, the fractions rounded by
    largest remainder: exactly N_T samples in all. Errors are re-estimated after each round.
 
-``counts: power_of_two`` (an option, off by default). A scrambled Sobol prefix of 2^k points
-is a net and, on a smooth integrand, its error falls much faster than 1/N; a count that is
-not a power of two (or points that are not the pixel's own continuation) loses that. With
-this option ``min_spp`` and the cap are rounded down to powers of two, and a round does not
-share its budget in proportion but *doubles* pixels (n more points, the continuation of
-the pixel's sequence), possibly several times: the candidate doublings are ordered by
-``priority`` (``per_sample``: funding error / n, the error removed per sample if every
-pixel converges at the same rate; ``error``: the funding error), a pixel's j-th doubling
-of the round predicted at 2^(-predicted_rate x j) of its error (and 2^j its cost), and
-taken in turn while they fit the round's share and the cap, the round ending at the first
-that does not fit. Errors are re-estimated after each round; rounds continue past
-``rounds`` while a doubling fits in order. Then what is left goes to the doublings that
-fit, by priority, pixels of funding error 0 last. Rounds continue past ``rounds``
-while a doubling still fits. Band budgets are whole multiples of the first-pass count, so
-with an spp that is a multiple of ``min_spp`` (every power-of-two spp) the budget is spent
-exactly by doublings. What cannot be (a remainder smaller than every doubling left, e.g.
-an spp that is not a multiple of ``min_spp``, or every pixel at its cap) is spent as
-*partial* doublings: the highest-priority pixels under the cap get the next points of their
-sequence, fewer than a doubling (``sampler_stats.partial_samples`` counts them, 0 at every
-power-of-two spp); the estimate stays the plain mean. Exactly N_T samples in all either way.
+``counts: power_of_two`` (an option, off by default). A scrambled Sobol prefix of 2^k
+points is a net and, on a smooth integrand, its error falls much faster than 1/N; a count
+that is not a power of two (or points that are not the pixel's own continuation) loses
+that. With this option ``min_spp`` and the cap are rounded down to powers of two, and a
+round does not share its budget in proportion but *doubles* pixels (n more points, the
+continuation of the pixel's sequence), possibly several times: the candidate doublings are
+ordered by ``priority`` (``per_sample``: funding error / n, the error removed per sample if
+every pixel converges at the same rate; ``error``: the funding error), a pixel's j-th
+doubling of the round predicted at 2^(-predicted_rate x j) of its error (and 2^j its cost),
+and taken in turn while they fit the round's share and the cap, the round ending at the
+first that does not fit. Errors are re-estimated after each round. At the end of the budget
+what is left goes to the doublings that fit, by priority, pixels of funding error 0 last;
+rounds continue past ``rounds`` while a doubling still fits. Band budgets are whole
+multiples of the first-pass count, so with an spp that is a multiple of ``min_spp`` (every
+power-of-two spp) the budget is spent exactly by doublings. What cannot be (a remainder
+smaller than every doubling left, e.g. an spp that is not a multiple of ``min_spp``, or
+every pixel at its cap) is spent as *partial* doublings: the highest-priority pixels under
+the cap get the next points of their sequence, fewer than a doubling
+(``sampler_stats.partial_samples`` counts them, 0 at every power-of-two spp); the estimate
+stays the plain mean. Exactly N_T samples in all either way.
 
 Tasks and determinism: ``plan`` (main process) evaluates the first pass and gives each band
 of rows (:func:`kdpar.samplers.allocation.band_slices`) a budget in proportion to its summed
@@ -388,6 +388,19 @@ def _take_doublings(pix, jj, n, share, skip, extra):
             break
 
 
+def fitting_doublings(priority: np.ndarray, n: np.ndarray, share: int, rest: int, cap: int,
+                      **kw) -> np.ndarray:
+    """The first of these that spends anything (:func:`doubling_counts`, ``kw`` passed
+    on): the doublings in order while they fit ``share``; those that fit ``rest``, passing
+    over the ones that do not; the same over pixels without an error too."""
+    extra = doubling_counts(priority, n, share, cap, **kw)
+    if extra.sum() == 0:
+        extra = doubling_counts(priority, n, rest, cap, skip=True, **kw)
+    if extra.sum() == 0:
+        extra = doubling_counts(priority, n, rest, cap, positive=False, skip=True, **kw)
+    return extra
+
+
 def partial_counts(priority: np.ndarray, n: np.ndarray, left: int, cap: int) -> np.ndarray:
     """What no doubling can spend: the highest-priority pixels under ``cap`` take the next
     points of their sequence, at most n - 1 each (less than a doubling), until ``left``
@@ -545,12 +558,7 @@ class PixelAdaptiveSampler(bands.BandTasks):
             kw = {"rate": p.predicted_rate, "per_sample": p.priority == "per_sample"}
             # by predicted priority while the doublings fit the share; then (the end of
             # the budget) over those that do not fit, then over pixels without an error
-            extra = doubling_counts(prio, sums.n, min(share, left), cap, **kw)
-            if extra.sum() == 0:
-                extra = doubling_counts(prio, sums.n, left, cap, skip=True, **kw)
-            if extra.sum() == 0:
-                extra = doubling_counts(prio, sums.n, left, cap, positive=False, skip=True,
-                                        **kw)
+            extra = fitting_doublings(prio, sums.n, min(share, left), left, cap, **kw)
             if extra.sum() == 0:
                 break
             evaluations += draw_doublings(config, oracle, sums, extra, base, counts, log,

@@ -215,16 +215,12 @@ def _pow2_stage_counts(prio: np.ndarray, n: np.ndarray, left: int, s: int, stage
     left over the stages left; the last stage spends all of it: doublings in order, then
     those that fit, then pixels without an error, then partial doublings. Returns
     (darts, of which partial)."""
-    from kdpar.samplers.pixel_adaptive import doubling_counts, partial_counts
+    from kdpar.samplers.pixel_adaptive import doubling_counts, fitting_doublings, partial_counts
 
     last = s == stages - 1
     share = left if last else -(-left // (stages - s))
     share = min(left, -(-share // max(b, 1)) * max(b, 1))
-    extra = doubling_counts(prio, n, share, cap)
-    if extra.sum() == 0:
-        extra = doubling_counts(prio, n, share, cap, skip=True)
-    if extra.sum() == 0:
-        extra = doubling_counts(prio, n, share, cap, positive=False, skip=True)
+    extra = fitting_doublings(prio, n, share, share, cap)
     partial = 0
     if last:
         for positive in (True, False):
