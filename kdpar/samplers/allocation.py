@@ -24,6 +24,17 @@ from kdpar.oracle import Oracle
 from kdpar.sampleset import SampleLog
 
 
+def pow2_floor(n: int) -> int:
+    """The largest power of two at most ``n`` (1 for n < 2): ``counts: power_of_two``."""
+    return 1 << (max(1, int(n)).bit_length() - 1)
+
+
+def doubling_cap(cap: int, n0: int, spp: int) -> int:
+    """Where a pixel's doublings from ``n0`` stop: the largest n0 x 2^j at most ``cap``,
+    but at least ``spp`` (``counts: power_of_two``)."""
+    return max(spp, n0 << max(0, (cap // n0).bit_length() - 1))
+
+
 def proportional_counts(weights: np.ndarray, total: int,
                         caps: np.ndarray | None = None) -> np.ndarray:
     """Non-negative integers ``n`` with ``sum(n) == total``, ``n <= caps`` and ``n``

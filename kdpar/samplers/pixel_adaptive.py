@@ -103,7 +103,14 @@ from kdpar.metrics import RELMSE_EPS
 from kdpar.oracle import Oracle
 from kdpar.registry import Plugin
 from kdpar.samplers import bands
-from kdpar.samplers.allocation import SPLITS, PixelSums, band_slices, proportional_counts
+from kdpar.samplers.allocation import (
+    SPLITS,
+    PixelSums,
+    band_slices,
+    doubling_cap,
+    pow2_floor,
+    proportional_counts,
+)
 from kdpar.samplers.base import Plan, Task, TaskResult
 from kdpar.samplers.sobol import scrambled_points, sobol_uint32
 
@@ -131,16 +138,12 @@ class PixelAdaptiveParams(bands.BandParams):
                                 description="net_half: a level's error x 2^-rate a level")
 
 
-def _pow2_floor(n: int) -> int:
-    return 1 << (max(1, int(n)).bit_length() - 1)
-
-
 def first_spp(config: Config) -> int:
     """Samples every pixel gets in the first pass."""
     p: PixelAdaptiveParams = config.sampler
     spp = config.samples.spp
     n0 = min(spp, p.min_spp if p.min_spp is not None else max(2, spp // 4))
-    return _pow2_floor(n0) if p.counts == "power_of_two" else n0
+    return pow2_floor(n0) if p.counts == "power_of_two" else n0
 
 
 def pixel_cap(config: Config) -> int:
@@ -148,8 +151,7 @@ def pixel_cap(config: Config) -> int:
     the largest doubling of the first pass under ``max_factor x spp``, at least spp)."""
     cap = max(config.samples.spp, int(config.sampler.max_factor * config.samples.spp))
     if config.sampler.counts == "power_of_two":
-        n0 = first_spp(config)
-        return max(config.samples.spp, n0 << max(0, (cap // n0).bit_length() - 1))
+        return doubling_cap(cap, first_spp(config), config.samples.spp)
     return cap
 
 

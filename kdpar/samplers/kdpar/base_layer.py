@@ -21,6 +21,7 @@ import math
 import numpy as np
 
 from kdpar import seeding
+from kdpar.samplers.allocation import pow2_floor
 from kdpar.samplers.sobol import scrambled_points, sobol_uint32
 
 
@@ -30,7 +31,7 @@ def base_spp(spp: int, fraction: float, least: int = 1, power_of_two: bool = Fal
     if fraction <= 0.0:
         return 0
     b = int(min(spp, max(least, math.floor(fraction * spp + 0.5))))
-    return 1 << (b.bit_length() - 1) if power_of_two else b
+    return pow2_floor(b) if power_of_two else b
 
 
 def points_of(ids: np.ndarray, b: int, seed: int, width: int, height: int,

@@ -31,7 +31,7 @@ from kdpar.config import Config
 from kdpar.dims import metric_scale
 from kdpar.metrics import RELMSE_EPS
 from kdpar.oracle import Oracle
-from kdpar.samplers.allocation import proportional_counts
+from kdpar.samplers.allocation import doubling_cap, proportional_counts
 from kdpar.samplers.base import Task
 from kdpar.samplers.kdpar import _staged as S
 from kdpar.samplers.kdpar.base_layer import ids_in_pixels, points_of
@@ -303,7 +303,7 @@ def refine_staged(config: Config, task: Task, oracle: Oracle) -> Staged:
         pa = _net_params()
         hist = NetHistory.empty(npx)
         b0 = max(int(data["base"]), 1)
-        cap_total = max(config.samples.spp, b0 << max(0, (cap_total // b0).bit_length() - 1))
+        cap_total = doubling_cap(cap_total, b0, config.samples.spp)
         _add_in_octaves(stats, tree.a.pts[:n_base], tree.a.rgb[:n_base],
                         tree.a.seq[:n_base], win, window, w, h, hist, pa)
         left = int(data["budget"])
