@@ -132,6 +132,42 @@ def test_bulk_insert_splits_at_capacity_and_heap_orders_errors():
     assert tree.a.err[hit] == errs.max()
 
 
+def _tree_arrays(tree: Tree) -> tuple:
+    n = tree.n_nodes
+    a = tree.a
+    return (n, a.split_dim[:n].tolist(), a.split_val[:n].tolist(), a.nsamp[:n].tolist(),
+            [a.slots[k, :a.nsamp[k]].tolist() for k in range(n)])
+
+
+@settings(max_examples=8, deadline=None)
+@given(d=st.integers(2, 5), cap=st.integers(2, 12), seed=st.integers(0, 2**31))
+def test_finger_and_hinted_inserts_build_the_root_descents_tree(d, cap, seed):
+    """A bulk insert starts each descent from the last sample's leaf (up to a node holding
+    the next one), a hinted insert from the given node: both build exactly the tree of a
+    descent from the root for every sample (one insert per call)."""
+    rng = np.random.default_rng(seed)
+    pts = rng.random((60 * cap, d))
+    # grid-snapped coordinates too (ties with split planes), and pixel-ordered runs
+    pts[: 20 * cap, :2] = np.floor(pts[: 20 * cap, :2] * 8) / 8
+    pts[20 * cap:40 * cap] = pts[20 * cap:40 * cap][np.lexsort(pts[20 * cap:40 * cap, :2].T)]
+    params = KdparParams()
+    prm = kernel_params(params, cap, 8, 8, None, -1, False)
+    scale = np.full(d, params.nonimage_extent)
+    scale[:2] = (8, 8)
+    one, bulk, hinted = (Tree(np.zeros(d), np.ones(d), cap, scale, prm) for _ in range(3))
+    for p in pts:
+        one.add_samples(p[None], REAL, integrand(p[None]))
+    bulk.add_samples(pts, REAL, integrand(pts))
+    half = len(pts) // 2
+    hinted.add_samples(pts[:half], REAL, integrand(pts[:half]))
+    hint = np.empty(len(pts) - half, np.int64)
+    K.locate(hinted.a, pts[half:], hint)          # the leaves before the inserts split them
+    hinted.add_samples(pts[half:], REAL, integrand(pts[half:]), hint=hint)
+    assert _tree_arrays(bulk) == _tree_arrays(one)
+    assert _tree_arrays(hinted) == _tree_arrays(one)
+    bulk.check()
+
+
 def test_anisotropic_vector_construction_rule():
     # §5.3 as DESIGN.md reads it: child = parent + sign * min(|e_c - e_p| / e_p, 1) * unit
     # vector from the parent's centre to the child's (sign + when the child's error is larger)

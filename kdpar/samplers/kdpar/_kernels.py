@@ -10,7 +10,7 @@ parameters a :class:`~.layout.KernelParams`. Kernels (each compiled once, ``cach
 * :func:`throw_darts`    one batch of §5: pop the B highest-error leaves from the heap, throw
   an (anisotropic) Poisson dart into each (eq. 2-4, §5.3), insert it, split;
 * :func:`update_leaves`  write a batch's values, recompute eq. 5-8 of the touched leaves, set
-  the anisotropic vectors of new leaves, push them on the heap;
+  the anisotropic vectors of new leaves, push them on the heap (optional);
 * :func:`fill_band`      location-only fake samples in the border band (§5.4);
 * :func:`final_split`    split every inner leaf to one sample (§6);
 * :func:`accumulate`     eq. 10 (optionally sheared along motion and lens, §6.2).
@@ -90,6 +90,16 @@ def _descend(t, x, node):
     while t.split_dim[node] >= 0:
         node = t.left[node] + (1 if x[t.split_dim[node]] >= t.split_val[node] else 0)
     return node
+
+
+@njit(cache=True, inline="always")
+def _holds(t, node, x):
+    """Whether ``lo <= x < hi`` in the box of ``node`` (the half-open box the descent's
+    ``x >= split_val`` goes right on)."""
+    for j in range(x.shape[0]):
+        if not (t.lo[node, j] <= x[j] < t.hi[node, j]):
+            return False
+    return True
 
 
 @njit(cache=True)
@@ -291,17 +301,30 @@ def _add_sample(t, node, s, cap):
 
 
 @njit(cache=True)
-def insert_points(t, cap, first, order, start):
+def insert_points(t, cap, first, order, start, hint):
     """Insert stored samples ``first + order[start:]`` into their leaves, in that order
-    (median-splitting leaves above ``cap``; the order decides the splits).
+    (median-splitting leaves above ``cap``; the order decides the splits). ``hint[k]``,
+    if ``hint`` is not empty, is a node whose box holds sample ``first + k`` (its leaf
+    when it was made, :func:`._staged.stage_points`): the descent starts there, not at
+    the root, and ends in the same leaf (a point's path from the root passes through
+    every node whose box holds it).
 
     Returns the position in ``order`` reached: ``len(order)``, or earlier when a leaf whose
     samples no plane separates has filled its row of ``slots`` (the caller widens it and
     resumes there)."""
     width = t.slots.shape[1]
+    hinted = hint.shape[0] > 0
+    node = 0
     for i in range(start, order.shape[0]):
         s = first + order[i]
-        node = _descend(t, t.pts[s], 0)
+        x = t.pts[s]
+        if hinted:
+            node = hint[order[i]]
+        else:
+            # from the last sample's leaf, up to the first node whose box holds this one
+            while node > 0 and not _holds(t, node, x):
+                node = t.parent[node]
+        node = _descend(t, x, node)
         if t.nsamp[node] >= width:
             t.cnt[0].dirty = 0
             return i
@@ -693,8 +716,9 @@ def _update_leaf(t, p, node):
 
 
 @njit(cache=True)
-def update_leaves(t, p, new_idx, new_lum, new_aux, leaves):
-    """Store a batch's values, then recompute and re-push every leaf in ``leaves``."""
+def update_leaves(t, p, new_idx, new_lum, new_aux, leaves, push):
+    """Store a batch's values, then recompute every leaf in ``leaves`` and, with ``push``,
+    re-push it on the heap."""
     for i in range(new_idx.shape[0]):
         s = new_idx[i]
         t.lum[s] = new_lum[i]
@@ -706,7 +730,8 @@ def update_leaves(t, p, new_idx, new_lum, new_aux, leaves):
             continue
         err, vol = _update_leaf(t, p, node)
         t.version[node] += 1
-        _heap_push(t, err, vol, node, t.version[node])
+        if push:
+            _heap_push(t, err, vol, node, t.version[node])
 
 
 @njit(cache=True)

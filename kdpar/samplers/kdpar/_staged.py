@@ -62,11 +62,12 @@ def pixel_allocation(t, q, win, out):
 
 
 @njit(cache=True)
-def _column_root(split_dim, split_val, left, c_lo, c_hi):
+def _column_root(split_dim, split_val, left, c_lo, c_hi, node=0):
     """The deepest node whose box holds all of the box C that the tree meets: above it
     every split leaves C on one side, so neither :func:`_masses` nor :func:`warp_pixel`
-    does anything there (a node's mass is its own subtree's: nothing above it counts)."""
-    node = 0
+    does anything there (a node's mass is its own subtree's: nothing above it counts).
+    The descent starts at ``node``, which must hold C (the root, or a node found by
+    :func:`_holder`): the nodes that hold C are the first ones of the root's descent."""
     while split_dim[node] >= 0:
         k = split_dim[node]
         s = split_val[node]
@@ -77,6 +78,22 @@ def _column_root(split_dim, split_val, left, c_lo, c_hi):
         else:
             break
     return node
+
+
+@njit(cache=True, inline="always")
+def _holder(t_lo, t_hi, parent, node, c_lo, c_hi):
+    """The first of ``node`` and its ancestors whose box holds the box C (the root if
+    none does)."""
+    while node > 0:
+        inside = True
+        for j in range(c_lo.shape[0]):
+            if not (t_lo[node, j] <= c_lo[j] and c_hi[j] <= t_hi[node, j]):
+                inside = False
+                break
+        if inside:
+            return node
+        node = parent[node]
+    return 0
 
 
 @njit(cache=True, inline="always")
@@ -129,7 +146,7 @@ def warp_pixel(split_dim, split_val, left, mass, c_lo, c_hi, u, x, lo, hi, start
     """Warp ``u`` in [0, 1)^D through the tree (its ``split_dim``, ``split_val``, ``left``)
     restricted to the box ``c_lo..c_hi`` (with ``mass`` from :func:`_masses`) into ``x``:
     distributed by the density the masses were made of. The descent starts at ``start``
-    (:func:`_column_root`); ``lo`` and ``hi`` are scratch."""
+    (:func:`_column_root`); ``lo`` and ``hi`` are scratch. Returns the leaf ``x`` lies in."""
     d = x.shape[0]
     lo[:] = c_lo
     hi[:] = c_hi
@@ -160,6 +177,7 @@ def warp_pixel(split_dim, split_val, left, mass, c_lo, c_hi, u, x, lo, hi, start
         if v >= hi[j]:                       # rounding: stay inside [lo, hi)
             v = lo[j] + 0.5 * (hi[j] - lo[j])
         x[j] = v
+    return node
 
 
 @njit(cache=True)
@@ -176,13 +194,14 @@ def inside_box(pts, lo, hi, out):
 
 @njit(cache=True)
 def stage_points(t, q, counts, win, box_lo, box_hi, table, seq, mix, uniform, out_pts,
-                 out_pix, out_seq):
+                 out_pix, out_seq, out_leaf):
     """The warped points of one stage: pixel ``k`` of the window gets ``counts[k]`` points,
     the next ones of its sequence (``seq``, a :class:`~.layout.Sequences`: a pixel whose
     whole column lies in the subspace continues its base-layer sequence, after its ``b``
     base points; a pixel shared with other subspaces uses the subspace's own sequence).
-    Returns the number written into ``out_pts`` / ``out_pix`` (the window pixel of each);
-    ``seq.used`` is advanced."""
+    Returns the number written into ``out_pts`` / ``out_pix`` (the window pixel of each) /
+    ``out_leaf`` (the leaf of each, a descent's start for ``insert_points``); ``seq.used``
+    is advanced."""
     x0, y0, w, h, width, height = win
     d = t.lo.shape[1]
     mass = np.zeros(t.lo.shape[0])
@@ -195,6 +214,7 @@ def stage_points(t, q, counts, win, box_lo, box_hi, table, seq, mix, uniform, ou
     hi = np.empty(d)
     seeds = np.empty(d, np.uint32)
     m = 0
+    start = 0
     for k in range(w * h):
         n = counts[k]
         if n <= 0:
@@ -205,7 +225,9 @@ def stage_points(t, q, counts, win, box_lo, box_hi, table, seq, mix, uniform, ou
         c_hi[0] = min(box_hi[0], (col + 1) / width)
         c_lo[1] = max(box_lo[1], row / height)
         c_hi[1] = min(box_hi[1], (row + 1) / height)
-        start = _column_root(t.split_dim, t.split_val, t.left, c_lo, c_hi)
+        # from the last pixel's column root (a neighbour's), not from the root
+        start = _column_root(t.split_dim, t.split_val, t.left, c_lo, c_hi,
+                             _holder(t.lo, t.hi, t.parent, start, c_lo, c_hi))
         _masses(t.lo, t.hi, t.split_dim, t.split_val, t.left, q, c_lo, c_hi, mass, order,
                 mix, uniform[k], start)
         pix = pixel32(col, row, width)
@@ -219,8 +241,8 @@ def stage_points(t, q, counts, win, box_lo, box_hi, table, seq, mix, uniform, ou
         pixel_seeds(keys, pix, seeds)
         for i in range(n):
             seeded_point(table, first + i, seeds, u)
-            warp_pixel(t.split_dim, t.split_val, t.left, mass, c_lo, c_hi, u, x, lo, hi,
-                       start)
+            out_leaf[m] = warp_pixel(t.split_dim, t.split_val, t.left, mass, c_lo, c_hi, u,
+                                     x, lo, hi, start)
             out_pts[m, :] = x
             out_pix[m] = k
             out_seq[m] = first + i

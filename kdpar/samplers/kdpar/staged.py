@@ -376,14 +376,15 @@ def refine_staged(config: Config, task: Task, oracle: Oracle) -> Staged:
         pts = np.empty((budget, d))
         pix = np.empty(budget, np.int64)
         pseq = np.empty(budget, np.int64)
+        leaf = np.empty(budget, np.int64)
         m = S.stage_points(tree.a, q, n_pix, win, lo, hi, table, seq, mix,
-                           uniform[:, s].copy(), pts, pix, pseq)
+                           uniform[:, s].copy(), pts, pix, pseq, leaf)
         assert m == budget
         tree.a.stage_q[leaves, s] = q[leaves]
         for k in range(0, budget, BATCH):
             rgb, aux = evaluate(oracle, pts[k:k + BATCH], want_aux, config.samples.strict,
                                 counts)
-            idx = tree.add_samples(pts[k:k + BATCH], REAL, rgb, aux)
+            idx = tree.add_samples(pts[k:k + BATCH], REAL, rgb, aux, hint=leaf[k:k + BATCH])
             tree.a.seq[idx] = pseq[k:k + BATCH]
             if pow2:
                 _add_in_octaves(stats, pts[k:k + BATCH], rgb, pseq[k:k + BATCH], win,
@@ -391,7 +392,7 @@ def refine_staged(config: Config, task: Task, oracle: Oracle) -> Staged:
             else:
                 S.add_pixel_stats(stats, pts[k:k + BATCH], rgb, pseq[k:k + BATCH], win)
         evaluations += budget
-    tree.refresh()                      # eq. 5 of the final leaves, for the error AOV
+    tree.refresh(push=False)            # eq. 5 of the final leaves, for the error AOV
     return Staged(tree, window, ratio, uniform, evaluations, time.perf_counter() - t0, counts)
 
 

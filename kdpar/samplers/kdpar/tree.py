@@ -89,9 +89,10 @@ class Tree:
     def n_samples(self) -> int:
         return self.count("samples")
 
-    def reserve(self, more_samples: int, more_nodes: int) -> None:
+    def reserve(self, more_samples: int, more_nodes: int, more_heap: int | None = None
+                ) -> None:
         """Grow the arrays (doubling) so that ``more_samples`` samples, ``more_nodes`` nodes
-        and as many heap entries fit."""
+        and ``more_heap`` heap entries (default: as many as nodes) fit."""
         a = self.a
         changes: dict[str, np.ndarray] = {}
         need_s = self.n_samples + more_samples
@@ -100,7 +101,7 @@ class Tree:
         need_n = self.n_nodes + more_nodes
         if need_n > len(a.lo):
             changes.update(grown(a, NODE_FIELDS, max(need_n, 2 * len(a.lo))))
-        need_h = self.count("heap") + more_nodes
+        need_h = self.count("heap") + (more_nodes if more_heap is None else more_heap)
         if need_h > len(a.heap_key):
             changes.update(grown(a, HEAP_FIELDS, max(need_h, 2 * len(a.heap_key))))
         if len(a.dirty) < 2 * more_samples + 4:
@@ -110,8 +111,8 @@ class Tree:
 
     # -- operations ------------------------------------------------------------------------
     def add_samples(self, pts: np.ndarray, kind: int, rgb: np.ndarray | None = None,
-                    aux: np.ndarray | None = None, order: np.ndarray | None = None
-                    ) -> np.ndarray:
+                    aux: np.ndarray | None = None, order: np.ndarray | None = None,
+                    hint: np.ndarray | None = None) -> np.ndarray:
         """Store samples and insert them into their leaves; returns their indices. They
         are stored in the order given and inserted in ``order`` (a permutation of
         ``range(len(pts))``; default: as given), which decides the splits."""
@@ -131,9 +132,10 @@ class Tree:
             a.aux[s0:s0 + n] = aux
         a.cnt["samples"] = s0 + n
         order = np.arange(n) if order is None else np.asarray(order, np.int64)
+        hint = np.zeros(0, np.int64) if hint is None else np.asarray(hint, np.int64)
         i = 0
         while i < n:
-            i = int(K.insert_points(self.a, self.capacity, s0, order, i))
+            i = int(K.insert_points(self.a, self.capacity, s0, order, i, hint))
             if i < n:
                 self._widen_slots()
         return idx
@@ -162,12 +164,13 @@ class Tree:
             leaf &= (self.a.band[:n] != 0) == band
         return np.nonzero(leaf)[0]
 
-    def refresh(self, leaves: np.ndarray | None = None) -> None:
-        """Recompute eq. 5-8 of ``leaves`` (all inner leaves by default) and push them."""
+    def refresh(self, leaves: np.ndarray | None = None, push: bool = True) -> None:
+        """Recompute eq. 5-8 of ``leaves`` (all inner leaves by default) and, with ``push``,
+        push them on the heap (the darts pop it; the stratified stages never do)."""
         leaves = self.leaves() if leaves is None else np.asarray(leaves, np.int64)
-        self.reserve(0, len(leaves))
+        self.reserve(0, 0, len(leaves) if push else 0)
         K.update_leaves(self.a, self.prm, np.zeros(0, np.int64), np.zeros(0),
-                        np.zeros((0, 4)), leaves)
+                        np.zeros((0, 4)), leaves, push)
 
     def throw(self, nb: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
         """Throw up to ``nb`` darts (one per highest-error leaf); returns (indices, pts)."""
@@ -211,8 +214,8 @@ class Tree:
         lum = luminance(rgb)
         aux = aux if aux is not None else np.full((len(idx), 4), np.nan)
         touched = self.a.dirty[:self.count("dirty")].copy()
-        self.reserve(0, len(touched))
-        K.update_leaves(self.a, self.prm, idx, lum, aux, touched)
+        self.reserve(0, 0, len(touched))
+        K.update_leaves(self.a, self.prm, idx, lum, aux, touched, True)
 
     def _separable(self, leaf: int) -> bool:
         """Whether some plane separates the samples of ``leaf`` (invariant 3)."""
