@@ -98,12 +98,14 @@ def _holder(t_lo, t_hi, parent, node, c_lo, c_hi):
 
 @njit(cache=True, inline="always")
 def _masses(t_lo, t_hi, split_dim, split_val, left, q, c_lo, c_hi, mass, order, mix, uniform,
-            start):
+            start, rest):
     """Mass ``sum ((1 - mix) q + mix uniform) vol(cap C)`` of every node under ``start``
     (:func:`_column_root`) meeting the box C (written into ``mass``); returns the number of
-    nodes visited (their ids in ``order``, parents first). The tree comes as its arrays,
+    nodes visited (their ids in ``order``, parents first). C is a pixel's column: beyond x
+    and y it spans the whole subspace box, so a leaf's volume there is its own extent,
+    ``rest[node]`` (the product over dimensions 2.., made once a stage: one multiply in
+    place of D - 2, measured 0.51 -> 0.40 us a sample in 7-D). The tree comes as its arrays,
     not the tuple: a call with the tuple copies all of it (measured 0.35 us a call)."""
-    d = t_lo.shape[1]
     n = 0
     order[0] = start
     top = 1
@@ -135,9 +137,9 @@ def _masses(t_lo, t_hi, split_dim, split_val, left, q, c_lo, c_hi, mass, order, 
             mass[node] = mass[c] + mass[c + 1]
         else:
             v = (1.0 - mix) * q[node] + mix * uniform
-            for j in range(d):
-                v *= _overlap(t_lo[node, j], t_hi[node, j], c_lo[j], c_hi[j])
-            mass[node] = v
+            v *= _overlap(t_lo[node, 0], t_hi[node, 0], c_lo[0], c_hi[0])
+            v *= _overlap(t_lo[node, 1], t_hi[node, 1], c_lo[1], c_hi[1])
+            mass[node] = v * rest[node]
     return n
 
 
@@ -213,6 +215,11 @@ def stage_points(t, q, counts, win, box_lo, box_hi, table, seq, mix, uniform, ou
     lo = np.empty(d)
     hi = np.empty(d)
     seeds = np.empty(d, np.uint32)
+    rest = np.ones(t.cnt[0].nodes)             # a leaf's extent beyond x, y (see _masses)
+    for node in range(t.cnt[0].nodes):
+        if t.split_dim[node] < 0:
+            for j in range(2, d):
+                rest[node] *= t.hi[node, j] - t.lo[node, j]
     m = 0
     start = 0
     for k in range(w * h):
@@ -229,7 +236,7 @@ def stage_points(t, q, counts, win, box_lo, box_hi, table, seq, mix, uniform, ou
         start = _column_root(t.split_dim, t.split_val, t.left, c_lo, c_hi,
                              _holder(t.lo, t.hi, t.parent, start, c_lo, c_hi))
         _masses(t.lo, t.hi, t.split_dim, t.split_val, t.left, q, c_lo, c_hi, mass, order,
-                mix, uniform[k], start)
+                mix, uniform[k], start, rest)
         pix = pixel32(col, row, width)
         if seq.owned[k]:
             first = seq.base + seq.used[k]
