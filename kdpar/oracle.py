@@ -12,7 +12,7 @@ with a thin-lens camera may expose a ``camera_info`` property returning a
 :class:`CameraInfo`. The kdpar sampler reads it for eq. 7 (F_dep) and for the lens part of
 the sheared reconstruction (§6.2); without it F_dep is 1 and only the time shear is done.
 
-Two more optional extensions, read with ``getattr`` and a default:
+Three more optional extensions, read with ``getattr`` and a default:
 
 * ``preferred_batch_size`` (int): the number of points per :meth:`Oracle.evaluate` call
   the oracle evaluates most efficiently (an external program with a fixed cost per call,
@@ -20,7 +20,14 @@ Two more optional extensions, read with ``getattr`` and a default:
   ``sampler.batch_size``, the render gives it to a sampler that has that parameter
   (:mod:`kdpar.preferred_batch`);
 * ``notes`` (list of str): what the oracle models and how (which dimensions and why, what
-  it leaves out); ``kdpar info`` prints them.
+  it leaves out); ``kdpar info`` prints them;
+* ``jitted_evaluator()``: ``(kernel, args)`` or None. ``kernel(points, *args, want_aux)``
+  is a numba-compiled batch kernel returning ``(rgb, depth, velocity)`` arrays, exactly
+  what :meth:`Oracle.evaluate` computes (depth ``inf`` and velocity 0 without
+  ``want_aux``); kdpar's paper-style refine loop calls it from inside numba, one call for
+  all its rounds (:mod:`kdpar.samplers.kdpar._rounds`). The embedded tracer and the
+  closed-form functions expose one; a wrapper that must see every batch hides it
+  (``oracle.cost_us``), and a subclass that overrides ``evaluate`` must return None.
 """
 
 from __future__ import annotations

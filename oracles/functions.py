@@ -45,10 +45,12 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Callable
 from pathlib import Path
 from typing import Literal
 
 import numpy as np
+from numba import njit
 from pydantic import Field, model_validator
 from scipy.special import ndtr
 
@@ -174,6 +176,47 @@ def disc_cdf(x: np.ndarray, y: np.ndarray, r: float) -> np.ndarray:
     return np.where(y <= -r, 0.0, area)
 
 
+# the integrand kinds of function_batch
+_DISC, _GAUSSIAN, _SPIKE, _EDGE = 0, 1, 2, 3
+
+
+@njit(cache=True)
+def function_batch(points, kind, offset, slope_dims, slopes, shape, inside, outside,
+                   want_aux):
+    """:meth:`FunctionOracle.evaluate` as a jitted batch kernel (``jitted_evaluator``).
+
+    ``kind`` is one of ``_DISC``, ``_GAUSSIAN``, ``_SPIKE``, ``_EDGE`` (every edge); the
+    edge is ``offset + sum_k slopes[k] (points[:, slope_dims[k]] - 1/2)``, summed in that
+    order; ``shape`` is (centre x, centre y, radius, sigma, spike half width). Returns
+    ``(rgb, depth, velocity)`` as the analytic tracer's kernel does (no depth: ``inf``)."""
+    n = points.shape[0]
+    rgb = np.empty((n, 3))
+    depth = np.full(n, np.inf)
+    vel = np.zeros((n, 3))
+    cx, cy, radius, sigma, half = shape[0], shape[1], shape[2], shape[3], shape[4]
+    for i in range(n):
+        x = points[i, 0]
+        y = points[i, 1]
+        if kind == _DISC:
+            g = 1.0 if (x - cx) ** 2 + (y - cy) ** 2 < radius ** 2 else 0.0
+        elif kind == _GAUSSIAN:
+            g = math.exp(-((x - cx) ** 2 + (y - cy) ** 2) / (2 * sigma ** 2))
+        else:
+            e = offset
+            for k in range(slope_dims.shape[0]):
+                e += slopes[k] * (points[i, slope_dims[k]] - 0.5)
+            if kind == _SPIKE:
+                g = 1.0 if x >= e - half and x < e + half else 0.0
+            else:
+                g = 1.0 if x < e else 0.0
+        for c in range(3):
+            if kind == _GAUSSIAN or kind == _SPIKE:
+                rgb[i, c] = outside[c] + inside[c] * g
+            else:
+                rgb[i, c] = outside[c] + (inside[c] - outside[c]) * g
+    return rgb, depth, vel
+
+
 class FunctionOracle:
     """A closed-form integrand (see the module docstring)."""
 
@@ -185,6 +228,7 @@ class FunctionOracle:
         self._slopes = params.slopes()
         self.inside = np.asarray(params.inside, float)
         self.outside = np.asarray(params.outside, float)
+        self._args = self._kernel_args()
 
     @property
     def dimensions(self) -> tuple[str, ...]:
@@ -227,12 +271,27 @@ class FunctionOracle:
         if points.ndim != 2 or points.shape[1] != len(self._dims):
             raise ValueError(f"expected points of shape (n, {len(self._dims)}), "
                              f"got {points.shape}")
-        g = self.scalar(points)[:, None]
-        if self.params.name in ("gaussian", "spike"):
-            rgb = self.outside + self.inside * g
-        else:
-            rgb = self.outside + (self.inside - self.outside) * g
-        return OracleResult(rgb)
+        return OracleResult(function_batch(np.ascontiguousarray(points), *self._args, False)[0])
+
+    def jitted_evaluator(self) -> tuple[Callable, tuple] | None:
+        """The jitted batch kernel and its arguments, for callers that stay inside numba:
+        ``kernel(points, *args, want_aux)`` returns ``(rgb, depth, velocity)`` as
+        :meth:`oracles.analytic.oracle.AnalyticOracle.jitted_evaluator` documents; it is
+        what :meth:`evaluate` runs. None when ``evaluate`` is not this class's own (a
+        subclass's, or one patched in): a caller would skip it."""
+        if type(self).evaluate is not _EVALUATE:
+            return None
+        return function_batch, self._args
+
+    def _kernel_args(self) -> tuple:
+        """The arguments of :func:`function_batch` between ``points`` and ``want_aux``."""
+        p = self.params
+        kind = {"disc": _DISC, "gaussian": _GAUSSIAN, "spike": _SPIKE}.get(p.name, _EDGE)
+        dims = np.array([self._dims.index(n) for n in self._slopes], np.int64)
+        slopes = np.array(list(self._slopes.values()), np.float64)
+        shape = np.array([p.center[0], p.center[1], p.radius, p.sigma,
+                          0.5 * p.line_width_px / self.width], np.float64)
+        return (kind, float(p.offset), dims, slopes, shape, self.inside, self.outside)
 
     # -- exact image --------------------------------------------------------------------
     def _edge_coverage(self, x0, x1, y0, y1, offset: float) -> np.ndarray:
@@ -275,6 +334,9 @@ class FunctionOracle:
         if self.params.name in ("gaussian", "spike"):
             return self.outside + self.inside * g
         return self.outside + (self.inside - self.outside) * g
+
+
+_EVALUATE = FunctionOracle.evaluate      # what function_batch computes (jitted_evaluator)
 
 
 def _build(config: Config) -> FunctionOracle:

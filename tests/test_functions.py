@@ -105,6 +105,37 @@ def test_rgb_mixes_inside_and_outside():
     np.testing.assert_allclose(img[:, 0], [[2, 1, 0]] * 4, atol=1e-12)
 
 
+@pytest.mark.parametrize("name", sorted(DIMENSIONS))
+def test_jitted_kernel_is_evaluate_and_the_scalar_formula(name):
+    """evaluate runs the jitted kernel that jitted_evaluator hands out; it mixes inside
+    and outside by the numpy formula of ``scalar`` (exactly; gaussian's exp is libm's in
+    the kernel, numpy's in ``scalar``: within an ulp or two)."""
+    from numba import njit
+
+    from tests.support.faulty_oracle import FaultyOracle, FaultyParams
+
+    o = FunctionOracle(FunctionParams(name=name, inside=(2.0, 1.0, 0.5),
+                                      outside=(0.0, 0.25, 1.0)), 16, 12)
+    kernel, args = o.jitted_evaluator()
+
+    @njit
+    def inside_numba(points, args):
+        return kernel(points, *args, True)
+
+    pts = np.random.default_rng(5).random((20000, len(o.dimensions)))
+    rgb, depth, vel = inside_numba(pts, args)
+    np.testing.assert_array_equal(rgb, o.evaluate(pts).rgb)
+    assert np.isinf(depth).all() and not vel.any()
+    g = o.scalar(pts)[:, None]
+    mix = o.inside * g if name in ("gaussian", "spike") else (o.inside - o.outside) * g
+    if name == "gaussian":
+        np.testing.assert_allclose(rgb, o.outside + mix, rtol=1e-15, atol=0)
+    else:
+        np.testing.assert_array_equal(rgb, o.outside + mix)
+    # a subclass with an evaluate of its own must be called: no kernel to skip it with
+    assert FaultyOracle(FaultyParams(name=name), 16, 12).jitted_evaluator() is None
+
+
 def test_bad_parameters():
     with pytest.raises(ValueError, match="slope names"):
         FunctionParams(name="edge", slope={"t": 1.0})

@@ -33,8 +33,17 @@ REC709 = np.array([0.2126, 0.7152, 0.0722])
 
 
 def luminance(rgb: np.ndarray) -> np.ndarray:
-    """Rec. 709 luminance of ``(n, 3)`` linear RGB."""
-    return np.asarray(rgb, np.float64) @ REC709
+    """Rec. 709 luminance of ``(n, 3)`` linear RGB: ``(r w_r + g w_g) + b w_b``, the
+    expression :func:`luminance_of` evaluates in numba, bit for bit (``rgb @ REC709`` goes
+    through BLAS, whose rounding depends on the batch size)."""
+    rgb = np.asarray(rgb, np.float64)
+    return rgb[:, 0] * REC709[0] + rgb[:, 1] * REC709[1] + rgb[:, 2] * REC709[2]
+
+
+@njit(cache=True, inline="always")
+def luminance_of(r: float, g: float, b: float) -> float:
+    """:func:`luminance` of one sample, in numba."""
+    return r * REC709[0] + g * REC709[1] + b * REC709[2]
 
 
 @njit(cache=True)

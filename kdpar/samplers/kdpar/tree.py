@@ -137,10 +137,10 @@ class Tree:
         while i < n:
             i = int(K.insert_points(self.a, self.capacity, s0, order, i, hint))
             if i < n:
-                self._widen_slots()
+                self.widen_slots()
         return idx
 
-    def _widen_slots(self) -> None:
+    def widen_slots(self) -> None:
         """Double the width of ``slots``: a leaf of samples no plane separates (duplicate
         coordinates) has filled its row (invariant 3's exception)."""
         old = self.a.slots
@@ -184,7 +184,7 @@ class Tree:
             k += int(K.throw_darts(self.a, self.prm, nb - k, state, out[k:], rec[k:]))
             if k == nb or self.count("heap") == 0:
                 break
-            self._widen_slots()                 # the next leaf's row is full
+            self.widen_slots()                 # the next leaf's row is full
         idx = out[:k]
         self.a.fallback[idx] = rec[:k, 0].astype(np.int8)
         self.last_darts = rec[:k]
@@ -206,7 +206,7 @@ class Tree:
             left -= int(K.fill_band(self.a, self.prm, boxes_lo, boxes_hi, cum_vol, left, r,
                                     state))
             if left > 0:
-                self._widen_slots()             # a dart's leaf row is full
+                self.widen_slots()             # a dart's leaf row is full
 
     def store(self, idx: np.ndarray, rgb: np.ndarray, aux: np.ndarray | None) -> None:
         """Write the values of thrown darts and update the touched leaves."""
