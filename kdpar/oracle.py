@@ -21,13 +21,15 @@ Three more optional extensions, read with ``getattr`` and a default:
   (:mod:`kdpar.preferred_batch`);
 * ``notes`` (list of str): what the oracle models and how (which dimensions and why, what
   it leaves out); ``kdpar info`` prints them;
-* ``jitted_evaluator()``: ``(kernel, args)`` or None. ``kernel(points, *args, want_aux)``
-  is a numba-compiled batch kernel returning ``(rgb, depth, velocity)`` arrays, exactly
-  what :meth:`Oracle.evaluate` computes (depth ``inf`` and velocity 0 without
-  ``want_aux``); kdpar's paper-style refine loop calls it from inside numba, one call for
-  all its rounds (:mod:`kdpar.samplers.kdpar._rounds`). The embedded tracer and the
-  closed-form functions expose one; a wrapper that must see every batch hides it
-  (``oracle.cost_us``), and a subclass that overrides ``evaluate`` must return None.
+* ``jitted_evaluator()``: ``(kernel, args)`` or None, for callers that stay inside numba.
+  ``kernel(points, *args, want_aux)`` is a numba-compiled batch kernel returning ``(rgb,
+  depth, velocity)`` arrays, exactly what :meth:`Oracle.evaluate` computes (depth ``inf``
+  and velocity 0 without ``want_aux``). The embedded tracer and the closed-form functions
+  expose one; a wrapper that must see every batch hides it (``oracle.cost_us``), and a
+  subclass that overrides ``evaluate`` returns None. kdpar's samplers do not call it: a
+  cached numba function cannot take a kernel as an argument (numba keys its cache on the
+  dispatcher object, so every process compiled it again), so their loops call
+  :meth:`Oracle.evaluate` once a batch (:mod:`kdpar.samplers.kdpar._rounds`).
 """
 
 from __future__ import annotations

@@ -33,17 +33,12 @@ def sanitize_rgb(rgb: np.ndarray, strict: bool = False) -> tuple[np.ndarray, dic
     counts = {"nan": int(nan.sum()), "inf": int(inf.sum()), "negative": int(neg.sum())}
     if counts["nan"] or counts["inf"] or counts["negative"]:
         if strict:
-            raise strict_error(counts)
+            raise SampleSanityError(
+                f"oracle returned {counts['nan']} NaN, {counts['inf']} Inf and "
+                f"{counts['negative']} negative samples (samples.strict is on)",
+                None, "samples.strict")
         rgb = np.where(np.isfinite(rgb) & (rgb >= 0), rgb, 0.0)
     return rgb, counts
-
-
-def strict_error(counts: dict[str, int]) -> SampleSanityError:
-    """The error of ``samples.strict`` for a batch with these counts."""
-    return SampleSanityError(
-        f"oracle returned {counts['nan']} NaN, {counts['inf']} Inf and "
-        f"{counts['negative']} negative samples (samples.strict is on)",
-        None, "samples.strict")
 
 
 def evaluate(oracle: Oracle, points: np.ndarray, *, want_aux: bool = False,

@@ -1,6 +1,7 @@
-"""The refine round loop in one jitted call (``_rounds.refine_rounds``): the same render as
-the Python loop, bit for bit, for the closed-form functions and the tracer, with both dart
-modes, and the same sanitising (counts, and the error of ``samples.strict``)."""
+"""The refine round loop (``refine.rounds``: one jitted call a round, ``_rounds``): the same
+render as the Python loop of ``Tree.throw`` / ``evaluate`` / ``Tree.store`` it replaced,
+bit for bit, for the closed-form functions and the tracer, with both dart modes, with an
+oracle returning NaN / Inf / negative values, and when more round seeds must be drawn."""
 
 from __future__ import annotations
 
@@ -9,26 +10,49 @@ from typing import Literal
 
 import numpy as np
 import pytest
-from numba import njit
 
-from kdpar import registry, worker
+from kdpar import registry
 from kdpar.config import PluginParams, load_config
-from kdpar.errors import SampleSanityError
+from kdpar.config.load import validate_config
 from kdpar.oracle import OracleResult
 from kdpar.registry import Plugin
 from kdpar.render import render
+from kdpar.samplers.kdpar.evaluate import evaluate
 
 refine_module = importlib.import_module("kdpar.samplers.kdpar.refine")
 R = importlib.import_module("kdpar.samplers.kdpar._rounds")
 
 
+def python_rounds(tree, budget, batch, rng, oracle, want_aux, strict, counts, task_id):
+    """The loop ``rounds`` replaced."""
+    left = budget
+    while left > 0:
+        idx, pts = tree.throw(min(batch, left), int(rng.integers(0, 2**63)))
+        if len(idx) == 0:
+            raise RuntimeError(f"subspace {task_id}: no leaf to sample (empty heap)")
+        rgb, aux = evaluate(oracle, pts, want_aux, strict, counts)
+        tree.store(idx, rgb, aux)
+        left -= len(idx)
+    return budget
+
+
 def both_loops(cfg, monkeypatch):
-    """The render with the jitted loop, and with the Python loop (no kernel handed out)."""
-    jitted = render(cfg)
+    """The render with ``rounds`` and with the Python loop; the statuses rounds saw."""
+    statuses: list[int] = []
+    original = R.refine_rounds
+
+    def spy(*args):
+        out = original(*args)
+        statuses.append(int(out[0]))
+        return out
+
     with monkeypatch.context() as m:
-        m.setattr(refine_module, "jitted_evaluator", lambda oracle: None)
-        python = render(cfg)
-    return jitted, python
+        m.setattr(R, "refine_rounds", spy)
+        new = render(cfg)
+    with monkeypatch.context() as m:
+        m.setattr(refine_module, "rounds", python_rounds)
+        old = render(cfg)
+    return new, old, statuses
 
 
 def assert_same(a, b):
@@ -50,69 +74,43 @@ def assert_same(a, b):
     ("configs/three_balls.yaml", 24, 4, "poisson"),          # the tracer, with aux (eq. 7-8)
     ("configs/dragon_dof.yaml", 20, 4, "best_candidate"),    # a mesh, the lens
 ])
-def test_jitted_rounds_render_what_the_python_loop_renders(root, monkeypatch, path, size, spp,
-                                                           mode):
+def test_rounds_render_what_the_python_loop_renders(root, monkeypatch, path, size, spp, mode):
     cfg = load_config(root / path, [("image.width", size), ("image.height", size),
                                     ("samples.spp", spp), ("executor.type", "serial"),
                                     ("sampler.type", "kdpar"), ("sampler.preset", "paper"),
                                     ("sampler.dart_mode", mode)])
-    jitted, python = both_loops(cfg, monkeypatch)
-    assert jitted.stats["sampler_stats"]["darts"] > 0
-    assert_same(jitted, python)
+    new, old, statuses = both_loops(cfg, monkeypatch)
+    assert new.stats["sampler_stats"]["darts"] > 0
+    assert statuses.count(R.EVAL) > 1
+    assert_same(new, old)
 
 
-# -- an oracle with a jitted kernel that misbehaves ----------------------------------------
+@pytest.mark.parametrize("d, cap, batch", [(2, 8, 64), (3, 4, 7), (5, 8, 33)])
+def test_rounds_grow_the_arrays_and_build_the_python_loops_tree(d, cap, batch):
+    """A tree built with the smallest arrays: the rounds grow them (GROW) and end with the
+    Python loop's tree, sample for sample."""
+    from kdpar.samplers.kdpar.layout import REAL
+    from kdpar.samplers.kdpar.params import KdparParams, kernel_params
+    from kdpar.samplers.kdpar.tree import Tree
+    from oracles.functions import FunctionOracle, FunctionParams
 
-AFTER = 12        # batches before the first bad one: the prepare stage's are clean
+    name = {2: "edge", 3: "moving_edge", 5: "moving_defocused_edge"}[d]
+    oracle = FunctionOracle(FunctionParams(name=name), 16, 16)
+    params = KdparParams(preset="paper")
+    prm = kernel_params(params, cap, 16, 16, None, -1, False)
+    scale = np.full(d, params.nonimage_extent)
+    scale[:2] = (16, 16)
 
+    def grown(loop, statuses):
+        tree = Tree(np.zeros(d), np.ones(d), cap, scale, prm)
+        pts = np.random.default_rng(1).random((3 * cap, d))
+        tree.add_samples(pts, REAL, oracle.evaluate(pts).rgb)
+        tree.refresh()
+        counts = {"nan": 0, "inf": 0, "negative": 0}
+        assert loop(tree, 700, batch, np.random.default_rng(2), oracle, False, False, counts,
+                    0) == 700
+        return tree
 
-@njit(cache=True)
-def _bad_batch(points, calls, want_aux):
-    """0.3 everywhere; from batch AFTER on (``calls`` counts them) NaN / +Inf / a negative
-    channel on three slivers of x."""
-    calls[0] += 1
-    n = points.shape[0]
-    rgb = np.full((n, 3), 0.3)
-    for i in range(n):
-        x = points[i, 0]
-        if calls[0] <= AFTER:
-            continue
-        if 0.1 < x < 0.2:
-            rgb[i, 1] = np.nan
-        elif 0.3 < x < 0.4:
-            rgb[i, 0] = np.inf
-        elif 0.5 < x < 0.6:
-            rgb[i, 2] = -1.0
-    return rgb, np.full(n, np.inf), np.zeros((n, 3))
-
-
-class _BadParams(PluginParams):
-    type: Literal["bad_jitted"] = "bad_jitted"
-
-
-class _BadOracle:
-    dimensions = ("x", "y", "t")
-    provides_aux = False
-
-    def __init__(self):
-        self.calls = np.zeros(1, np.int64)
-
-    def evaluate(self, points, want_aux=False):
-        return OracleResult(_bad_batch(np.ascontiguousarray(points), self.calls, False)[0])
-
-    def jitted_evaluator(self):
-        return _bad_batch, (self.calls,)
-
-    def referenced_files(self):
-        return []
-
-    def close(self):
-        pass
-
-
-@pytest.fixture
-def bad_oracle(monkeypatch):
-    """The oracle, and the statuses refine_rounds returns."""
     statuses: list[int] = []
     original = R.refine_rounds
 
@@ -121,45 +119,71 @@ def bad_oracle(monkeypatch):
         statuses.append(int(out[0]))
         return out
 
-    monkeypatch.setattr(R, "refine_rounds", spy)
-    with registry.registered("oracle", Plugin("bad_jitted", _BadParams,
+    R.refine_rounds = spy
+    try:
+        new = grown(refine_module.rounds, statuses)
+    finally:
+        R.refine_rounds = original
+    old = grown(python_rounds, statuses)
+    assert R.GROW in statuses
+    n = new.n_samples
+    assert n == old.n_samples == 3 * cap + 700 and new.n_nodes == old.n_nodes
+    for f in ("pts", "rgb", "lum", "kind", "fallback"):
+        np.testing.assert_array_equal(getattr(new.a, f)[:n], getattr(old.a, f)[:n])
+    for f in ("split_dim", "split_val", "err", "nsamp"):
+        np.testing.assert_array_equal(getattr(new.a, f)[:new.n_nodes],
+                                      getattr(old.a, f)[:new.n_nodes])
+    assert new.darts == old.darts and new.min_distance_ratio == old.min_distance_ratio
+    new.check()
+
+
+def test_more_round_seeds_are_drawn_in_order(root, monkeypatch):
+    # edge 32 x 32 at 4 spp: some rounds throw fewer than B darts (the heap runs dry before
+    # the batch's leaves are pushed back), so the first draw of seeds does not last
+    cfg = load_config(root / "configs/functions/edge.yaml", [
+        ("image.width", 32), ("image.height", 32), ("samples.spp", 4),
+        ("executor.type", "serial"), ("sampler.type", "kdpar"), ("sampler.preset", "paper")])
+    new, old, statuses = both_loops(cfg, monkeypatch)
+    assert R.SEEDS in statuses
+    assert_same(new, old)
+
+
+# -- an oracle that misbehaves -------------------------------------------------------------
+
+class _BadParams(PluginParams):
+    type: Literal["bad_rounds"] = "bad_rounds"
+
+
+class _BadOracle:
+    """0.3 everywhere, NaN / +Inf / a negative channel on three slivers of x."""
+
+    dimensions = ("x", "y", "t")
+    provides_aux = False
+
+    def evaluate(self, points, want_aux=False):
+        rgb = np.full((len(points), 3), 0.3)
+        x = points[:, 0]
+        rgb[(x > 0.1) & (x < 0.2), 1] = np.nan
+        rgb[(x > 0.3) & (x < 0.4), 0] = np.inf
+        rgb[(x > 0.5) & (x < 0.6), 2] = -1.0
+        return OracleResult(rgb)
+
+    def referenced_files(self):
+        return []
+
+    def close(self):
+        pass
+
+
+def test_rounds_sanitise_and_count_as_the_python_loop(monkeypatch):
+    with registry.registered("oracle", Plugin("bad_rounds", _BadParams,
                                               lambda config: _BadOracle())):
-        yield statuses
-    worker.close_all()
-
-
-def _bad_render(strict: bool):
-    from kdpar.config.load import validate_config
-
-    worker.close_all()              # a new oracle: its batch count starts at 0
-    return render(validate_config({
-        "oracle": {"type": "bad_jitted"}, "image": {"width": 24, "height": 16},
-        "samples": {"spp": 4, "strict": strict},
-        "sampler": {"type": "kdpar", "preset": "paper"}, "executor": {"type": "serial"},
-        "output": {"dir": "unused"}}))
-
-
-def _python_loop(monkeypatch, strict: bool):
-    with monkeypatch.context() as m:
-        m.setattr(refine_module, "jitted_evaluator", lambda oracle: None)
-        return _bad_render(strict)
-
-
-def test_jitted_rounds_sanitise_and_count_as_the_python_loop(bad_oracle, monkeypatch):
-    jitted = _bad_render(False)
-    assert R.DONE in bad_oracle
-    python = _python_loop(monkeypatch, False)
-    assert_same(jitted, python)
-    counts = jitted.stats["sanitized"]
+        cfg = validate_config({
+            "oracle": {"type": "bad_rounds"}, "image": {"width": 24, "height": 16},
+            "samples": {"spp": 4}, "sampler": {"type": "kdpar", "preset": "paper"},
+            "executor": {"type": "serial"}, "output": {"dir": "unused"}})
+        new, old, _ = both_loops(cfg, monkeypatch)
+    assert_same(new, old)
+    counts = new.stats["sanitized"]
     assert counts["nan"] > 0 and counts["inf"] > 0 and counts["negative"] > 0
-    assert np.isfinite(jitted.image).all() and (jitted.image >= 0).all()
-
-
-def test_strict_error_is_the_python_loops(bad_oracle, monkeypatch):
-    with pytest.raises(SampleSanityError) as jitted:
-        _bad_render(True)
-    assert bad_oracle[-1] == R.INSANE           # raised inside the jitted rounds
-    with pytest.raises(SampleSanityError) as python:
-        _python_loop(monkeypatch, True)
-    assert str(jitted.value) == str(python.value)
-    assert "samples.strict" in str(jitted.value)
+    assert np.isfinite(new.image).all() and (new.image >= 0).all()

@@ -1,21 +1,26 @@
-"""§5's round loop in one jitted call: darts, the oracle's jitted batch kernel, the store.
+"""§5's round loop with one jitted call a round: store the last batch, throw the next.
 
 The darts of ``dart_mode: poisson`` / ``best_candidate`` go into the tree in rounds of B
-(one oracle batch each). :func:`refine_rounds` runs every round of a subspace inside numba
-when the oracle hands out its batch kernel (``jitted_evaluator``: the embedded tracer and
-the closed-form functions): per round it pops the B highest-error leaves and throws a dart
-into each (:func:`._kernels.throw_darts`), evaluates the batch with the kernel, sanitises
-it (NaN, Inf, negative -> 0, counted, as :func:`kdpar.sanitize.sanitize_rgb`) and stores
-it (:func:`._kernels.update_leaves`), exactly what the Python loop of :mod:`.refine` does
-with ``Tree.throw`` / ``evaluate`` / ``Tree.store``, bit for bit.
+(one oracle batch each). :func:`refine_rounds` does a round's work on both sides of the
+oracle call in one call: it stores the values of the batch just evaluated (luminance,
+:func:`._kernels.update_leaves`), then pops the next B highest-error leaves and throws a
+dart into each (:func:`._kernels.throw_darts`), and returns so that the caller evaluates
+them. That is what ``Tree.store`` / ``Tree.throw`` did, bit for bit, without their Python
+(array checks and regrowth, the dart records, luminance) between the kernels.
 
-It returns to Python only to grow the arrays (when the next round may not fit: doubling,
-so O(log N) times), to widen ``slots`` in the middle of a round (a leaf whose samples no
-plane separates has filled its row: the round resumes where it stopped), when the heap is
-empty, when ``samples.strict`` finds a bad sample, or for more round seeds: the caller
-draws them in advance, as the Python loop draws one a round (a round can throw fewer than
-B darts when the heap runs dry before the batch's leaves are pushed back, so their number
-is not known in advance).
+The oracle stays a Python call (:func:`.evaluate.evaluate`, sanitising included): every
+wrapper sees every batch (``oracle.cost_us``, the fault layer's batch count and progress),
+and external oracles work the same way. Caching a numba function that takes the oracle's
+jitted kernel as an argument does not work (numba keys the cache on the dispatcher object,
+so every process compiled it again, 8-12 s, and saving the index could fail).
+
+Statuses: ``EVAL`` (``pending`` darts in ``idx`` to evaluate), ``DONE``, and, for the
+caller to act on and call again, ``GROW`` (the next round may not fit the arrays),
+``WIDEN`` (a leaf whose samples no plane separates has filled its row of ``slots`` in the
+middle of a round: the round resumes where it stopped), ``SEEDS`` (more round seeds: the
+caller draws them in advance, as the Python loop drew one a round; a round can throw
+fewer than B darts when the heap runs dry before the batch's leaves are pushed back, so
+their number is not known in advance) and ``EMPTY`` (no leaf to sample).
 """
 
 from __future__ import annotations
@@ -28,18 +33,13 @@ from numba import njit
 from kdpar.samplers.kdpar._kernels import throw_darts, update_leaves
 from kdpar.samplers.kdpar.error import luminance_of
 
-# statuses
-DONE, GROW, WIDEN, EMPTY, INSANE, SEEDS = 0, 1, 2, 3, 4, 5
-# the fields of ``acc``: the running totals (evaluations, sanitised samples by kind, darts,
-# the smallest nearest-sample distance / r) and the bad batch's counts (INSANE)
-EVALUATIONS, NAN, INF, NEGATIVE, DARTS, MIN_RATIO, BAD_NAN, BAD_INF, BAD_NEGATIVE = range(9)
-ACC = 9
+EVAL, DONE, GROW, WIDEN, SEEDS, EMPTY = 0, 1, 2, 3, 4, 5
+# the fields of ``acc``: darts thrown, the smallest nearest-sample distance / r
+DARTS, MIN_RATIO = 0, 1
 
 
 def new_acc() -> np.ndarray:
-    acc = np.zeros(ACC)
-    acc[MIN_RATIO] = math.inf
-    return acc
+    return np.array([0.0, math.inf])
 
 
 @njit(cache=True)
@@ -51,99 +51,41 @@ def _fits(t, n):
 
 
 @njit(cache=True)
-def _sanitise(rgb, strict, acc):
-    """:func:`kdpar.sanitize.sanitize_rgb` in place: a sample with a NaN / an Inf channel
-    counts as nan / inf (both if both), one with a negative finite channel and neither as
-    negative; those channels become 0 (unless ``strict``). Returns whether ``strict``
-    failed (its counts in ``acc[BAD_*]``)."""
-    nan = 0
-    inf = 0
-    neg = 0
-    for i in range(rgb.shape[0]):
-        is_nan = False
-        is_inf = False
-        is_neg = False
-        for c in range(3):
-            v = rgb[i, c]
-            if math.isnan(v):
-                is_nan = True
-            elif math.isinf(v):
-                is_inf = True
-            elif v < 0.0:
-                is_neg = True
-        if is_nan:
-            nan += 1
-        if is_inf:
-            inf += 1
-        if is_neg and not is_nan and not is_inf:
-            neg += 1
-    if nan + inf + neg == 0:
-        return False
-    if strict:
-        acc[BAD_NAN] = nan
-        acc[BAD_INF] = inf
-        acc[BAD_NEGATIVE] = neg
-        return True
-    acc[NAN] += nan
-    acc[INF] += inf
-    acc[NEGATIVE] += neg
-    for i in range(rgb.shape[0]):
-        for c in range(3):
-            v = rgb[i, c]
-            if not (math.isfinite(v) and v >= 0.0):
-                rgb[i, c] = 0.0
-    return False
-
-
-@njit(cache=True)
-def refine_rounds(t, p, left, nb, seeds, r, pending, state, idx, rec, kernel, args, want_aux,
-                  strict, acc):
-    """Rounds of at most ``nb`` darts until ``left`` samples are spent (see the module
-    docstring). ``seeds[r]`` seeds the next round's stream ``state`` (1,) uint64; a round
-    interrupted by WIDEN has ``pending`` darts in ``idx`` / ``rec`` (the caller passes them
-    back with the same ``state``). ``kernel(points, *args, want_aux)`` is the oracle's batch
-    kernel. Returns ``(status, left, r, pending)``."""
-    d = t.pts.shape[1]
-    k = pending
-    while left > 0:
-        n = min(nb, left)
-        if k == 0:
-            if not _fits(t, n):
-                return GROW, left, r, 0
-            if r >= seeds.shape[0]:
-                return SEEDS, left, r, 0
-            state[0] = seeds[r]
-            r += 1
-            t.cnt[0].dirty = 0
-        k += throw_darts(t, p, n - k, state, idx[k:], rec[k:])
-        if k < n and t.cnt[0].heap > 0:
-            return WIDEN, left, r, k              # the next leaf's row of slots is full
-        if k == 0:
-            return EMPTY, left, r, 0
-        pts = np.empty((k, d))
-        for i in range(k):
+def refine_rounds(t, p, left, nb, seeds, r, pending, evaluated, state, idx, rec, rgb, aux,
+                  acc):
+    """Store the ``evaluated`` darts of ``idx`` (their sanitised ``rgb`` and ``aux`` rows),
+    then throw the next round of at most ``nb`` of the ``left`` samples: ``seeds[r]`` seeds
+    its stream ``state`` (1,) uint64; a round interrupted by WIDEN has ``pending`` darts
+    in ``idx`` / ``rec`` already (the caller passes them back with the same ``state``).
+    Returns ``(status, left, r, pending)`` (see the module docstring)."""
+    if evaluated > 0:
+        lum = np.empty(evaluated)
+        for i in range(evaluated):
             s = idx[i]
-            pts[i, :] = t.pts[s, :]
-            t.fallback[s] = np.int8(rec[i, 0])
-            acc[MIN_RATIO] = min(acc[MIN_RATIO], rec[i, 3] / rec[i, 1])
-        acc[DARTS] += k
-        rgb, depth, vel = kernel(pts, *args, want_aux)
-        if _sanitise(rgb, strict, acc):
-            return INSANE, left, r, 0
-        lum = np.empty(k)
-        for i in range(k):
-            t.rgb[idx[i], :] = rgb[i, :]
+            t.rgb[s, :] = rgb[i, :]
             lum[i] = luminance_of(rgb[i, 0], rgb[i, 1], rgb[i, 2])
-        aux = np.full((k, 4), np.nan)
-        if want_aux:
-            for i in range(k):
-                aux[i, 0] = depth[i]
-                aux[i, 1] = vel[i, 0]
-                aux[i, 2] = vel[i, 1]
-                aux[i, 3] = vel[i, 2]
         touched = t.dirty[:t.cnt[0].dirty].copy()
-        update_leaves(t, p, idx[:k], lum, aux, touched, True)
-        left -= k
-        acc[EVALUATIONS] += k
-        k = 0
-    return DONE, left, r, 0
+        update_leaves(t, p, idx[:evaluated], lum, aux[:evaluated], touched, True)
+        left -= evaluated
+    if left <= 0:
+        return DONE, left, r, 0
+    n = min(nb, left)
+    k = pending
+    if k == 0:
+        if not _fits(t, n):
+            return GROW, left, r, 0
+        if r >= seeds.shape[0]:
+            return SEEDS, left, r, 0
+        state[0] = seeds[r]
+        r += 1
+        t.cnt[0].dirty = 0
+    k += throw_darts(t, p, n - k, state, idx[k:], rec[k:])
+    if k < n and t.cnt[0].heap > 0:
+        return WIDEN, left, r, k                  # the next leaf's row of slots is full
+    if k == 0:
+        return EMPTY, left, r, 0
+    for i in range(k):
+        t.fallback[idx[i]] = np.int8(rec[i, 0])
+        acc[MIN_RATIO] = min(acc[MIN_RATIO], rec[i, 3] / rec[i, 1])
+    acc[DARTS] += k
+    return EVAL, left, r, k

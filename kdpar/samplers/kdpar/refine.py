@@ -109,68 +109,51 @@ def refine(config: Config, task: Task, oracle: Oracle) -> Refined:
             tree.fill_band(blo, bhi, fake, float(data["border"]),
                            int(rng.integers(0, 2**63)))
     tree.refresh()
-    jitted = jitted_evaluator(oracle)
-    if jitted is not None:              # every round in one jitted call
-        evaluations += jitted_rounds(tree, budget, p.batch_size, rng, jitted, want_aux,
-                                     config.samples.strict, counts, task.id)
-        return Refined(tree, inner, evaluations, fake, time.perf_counter() - t0, counts)
-    left = budget
-    while left > 0:
-        nb = min(p.batch_size, left)
-        idx, pts = tree.throw(nb, int(rng.integers(0, 2**63)))
-        if len(idx) == 0:
-            raise RuntimeError(f"subspace {task.id}: no leaf to sample (empty heap)")
-        rgb, aux = evaluate(oracle, pts, want_aux, config.samples.strict, counts)
-        tree.store(idx, rgb, aux)
-        left -= len(idx)
-        evaluations += len(idx)
+    evaluations += rounds(tree, budget, p.batch_size, rng, oracle, want_aux,
+                          config.samples.strict, counts, task.id)
     return Refined(tree, inner, evaluations, fake, time.perf_counter() - t0, counts)
 
 
-def jitted_evaluator(oracle: Oracle) -> tuple | None:
-    """The oracle's ``(kernel, args)`` for jitted callers, or None: an external oracle, a
-    wrapper that must see every batch (``oracle.cost_us``), an oracle without one."""
-    fn = getattr(oracle, "jitted_evaluator", None)
-    return fn() if callable(fn) else None
+def rounds(tree: Tree, budget: int, batch: int, rng: np.random.Generator, oracle: Oracle,
+           want_aux: bool, strict: bool, counts: dict[str, int], task_id: int) -> int:
+    """§5's rounds: ``budget`` darts in batches of ``batch`` into the highest-error leaves,
+    each batch one oracle call; returns the evaluations. Each round is one call of
+    :func:`._rounds.refine_rounds` (store the last batch, throw the next) and one of the
+    oracle; Python does nothing else but grow the arrays, widen ``slots`` or raise."""
 
-
-def jitted_rounds(tree: Tree, budget: int, batch: int, rng: np.random.Generator,
-                  jitted: tuple, want_aux: bool, strict: bool, counts: dict[str, int],
-                  task_id: int) -> int:
-    """The round loop of :func:`refine` in :func:`._rounds.refine_rounds` (the same darts,
-    seeds and stores, bit for bit); returns the evaluations. Python runs only to grow the
-    arrays, widen ``slots`` or raise."""
-    kernel, args = jitted
-
-    def draw(n: int) -> np.ndarray:     # one seed a round, drawn as the Python loop does
+    def draw(n: int) -> np.ndarray:     # one seed a round, drawn in order from the stream
         return np.array([int(rng.integers(0, 2**63)) for _ in range(n)], np.uint64)
 
     seeds = draw(-(-budget // batch) + 1)
     state = np.zeros(1, np.uint64)
     idx = np.empty(batch, np.int64)
     rec = np.zeros((batch, 4 + tree.d))
+    rgb, aux = np.zeros((0, 3)), np.zeros((0, 4))
     acc = R.new_acc()
-    left, r, pending = budget, 0, 0
+    left, r, pending, evaluated, evaluations = budget, 0, 0, 0, 0
     while True:
         status, left, r, pending = R.refine_rounds(tree.a, tree.prm, left, batch, seeds, r,
-                                                   pending, state, idx, rec, kernel, args,
-                                                   want_aux, strict, acc)
-        if status == R.DONE:
+                                                   pending, evaluated, state, idx, rec, rgb,
+                                                   aux, acc)
+        evaluated = 0
+        if status == R.EVAL:
+            pts = tree.a.pts[idx[:pending]]
+            rgb, aux = evaluate(oracle, pts, want_aux, strict, counts)
+            if aux is None:
+                aux = np.full((pending, 4), np.nan)
+            evaluated, pending = pending, 0
+            evaluations += evaluated
+        elif status == R.DONE:
             break
-        if status == R.GROW:
+        elif status == R.GROW:
             n = min(batch, left)
             tree.reserve(n, 2 * n + 2)
         elif status == R.WIDEN:
             tree.widen_slots()
         elif status == R.SEEDS:
             seeds = np.concatenate([seeds, draw(len(seeds))])
-        elif status == R.EMPTY:
-            raise RuntimeError(f"subspace {task_id}: no leaf to sample (empty heap)")
         else:
-            raise sanitize.strict_error({"nan": int(acc[R.BAD_NAN]), "inf": int(acc[R.BAD_INF]),
-                                         "negative": int(acc[R.BAD_NEGATIVE])})
-    sanitize.add_counts(counts, {"nan": int(acc[R.NAN]), "inf": int(acc[R.INF]),
-                                 "negative": int(acc[R.NEGATIVE])})
+            raise RuntimeError(f"subspace {task_id}: no leaf to sample (empty heap)")
     tree.darts += int(acc[R.DARTS])
     tree.min_distance_ratio = min(tree.min_distance_ratio, float(acc[R.MIN_RATIO]))
-    return int(acc[R.EVALUATIONS])
+    return evaluations
