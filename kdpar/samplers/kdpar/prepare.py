@@ -34,6 +34,7 @@ from kdpar.samplers.kdpar.evaluate import evaluate
 from kdpar.samplers.kdpar.layout import REAL
 from kdpar.samplers.kdpar.params import KdparParams, kernel_params
 from kdpar.samplers.kdpar.poisson import log_poisson_radius
+from kdpar.samplers.kdpar.rounds import rounds
 from kdpar.samplers.kdpar.tree import Tree
 
 
@@ -132,15 +133,8 @@ def _initial_darts(tree: Tree, oracle: Oracle, config: Config, n_i: int, want_au
     rgb, aux = evaluate(oracle, first, want_aux, config.samples.strict, counts)
     tree.add_samples(first, REAL, rgb, aux)
     tree.refresh()
-    left = n_i - len(first)
-    while left > 0:
-        nb = min(p.batch_size, left)
-        idx, pts = tree.throw(nb, int(rng.integers(0, 2**63)))
-        if len(idx) == 0:
-            break
-        rgb, aux = evaluate(oracle, pts, want_aux, config.samples.strict, counts)
-        tree.store(idx, rgb, aux)
-        left -= len(idx)
+    rounds(tree, n_i - len(first), p.batch_size, rng, oracle, want_aux, config.samples.strict,
+           counts, stop_when_empty=True)
 
 
 def _base_counts(tree: Tree, leaves: np.ndarray, b: int, seed: int, w: int, h: int,

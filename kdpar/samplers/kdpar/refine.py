@@ -23,13 +23,13 @@ from kdpar.config import Config
 from kdpar.dims import metric_scale
 from kdpar.oracle import Oracle
 from kdpar.samplers.base import Task
-from kdpar.samplers.kdpar import _rounds as R
 from kdpar.samplers.kdpar.base_layer import ids_in_pixels, points_of
 from kdpar.samplers.kdpar.borders import band_boxes, extended_box, split_faces
 from kdpar.samplers.kdpar.camera import camera_of
 from kdpar.samplers.kdpar.evaluate import evaluate
 from kdpar.samplers.kdpar.layout import LOCATION, REAL
 from kdpar.samplers.kdpar.params import KdparParams, kernel_params
+from kdpar.samplers.kdpar.rounds import rounds
 from kdpar.samplers.kdpar.tree import Tree
 
 BASE_BATCH = 65536
@@ -112,48 +112,3 @@ def refine(config: Config, task: Task, oracle: Oracle) -> Refined:
     evaluations += rounds(tree, budget, p.batch_size, rng, oracle, want_aux,
                           config.samples.strict, counts, task.id)
     return Refined(tree, inner, evaluations, fake, time.perf_counter() - t0, counts)
-
-
-def rounds(tree: Tree, budget: int, batch: int, rng: np.random.Generator, oracle: Oracle,
-           want_aux: bool, strict: bool, counts: dict[str, int], task_id: int) -> int:
-    """§5's rounds: ``budget`` darts in batches of ``batch`` into the highest-error leaves,
-    each batch one oracle call; returns the evaluations. Each round is one call of
-    :func:`._rounds.refine_rounds` (store the last batch, throw the next) and one of the
-    oracle; Python does nothing else but grow the arrays, widen ``slots`` or raise."""
-
-    def draw(n: int) -> np.ndarray:     # one seed a round, drawn in order from the stream
-        return np.array([int(rng.integers(0, 2**63)) for _ in range(n)], np.uint64)
-
-    seeds = draw(-(-budget // batch) + 1)
-    state = np.zeros(1, np.uint64)
-    idx = np.empty(batch, np.int64)
-    rec = np.zeros((batch, 4 + tree.d))
-    rgb, aux = np.zeros((0, 3)), np.zeros((0, 4))
-    acc = R.new_acc()
-    left, r, pending, evaluated, evaluations = budget, 0, 0, 0, 0
-    while True:
-        status, left, r, pending = R.refine_rounds(tree.a, tree.prm, left, batch, seeds, r,
-                                                   pending, evaluated, state, idx, rec, rgb,
-                                                   aux, acc)
-        evaluated = 0
-        if status == R.EVAL:
-            pts = tree.a.pts[idx[:pending]]
-            rgb, aux = evaluate(oracle, pts, want_aux, strict, counts)
-            if aux is None:
-                aux = np.full((pending, 4), np.nan)
-            evaluated, pending = pending, 0
-            evaluations += evaluated
-        elif status == R.DONE:
-            break
-        elif status == R.GROW:
-            n = min(batch, left)
-            tree.reserve(n, 2 * n + 2)
-        elif status == R.WIDEN:
-            tree.widen_slots()
-        elif status == R.SEEDS:
-            seeds = np.concatenate([seeds, draw(len(seeds))])
-        else:
-            raise RuntimeError(f"subspace {task_id}: no leaf to sample (empty heap)")
-    tree.darts += int(acc[R.DARTS])
-    tree.min_distance_ratio = min(tree.min_distance_ratio, float(acc[R.MIN_RATIO]))
-    return evaluations
