@@ -36,8 +36,9 @@ def python_rounds(tree, budget, batch, rng, oracle, want_aux, strict, counts, ta
     return budget
 
 
-def both_loops(cfg, monkeypatch):
-    """The render with ``rounds`` and with the Python loop; the statuses rounds saw."""
+def spy_statuses(monkeypatch) -> list[int]:
+    """Record the status of every ``refine_rounds`` call from now on (while ``monkeypatch``
+    holds)."""
     statuses: list[int] = []
     original = R.refine_rounds
 
@@ -46,8 +47,15 @@ def both_loops(cfg, monkeypatch):
         statuses.append(int(out[0]))
         return out
 
+    monkeypatch.setattr(R, "refine_rounds", spy)
+    return statuses
+
+
+def both_loops(cfg, monkeypatch):
+    """The render with ``rounds`` and with the Python loop in refine (the prepare tree's
+    rounds are ``rounds`` in both); the statuses rounds saw."""
     with monkeypatch.context() as m:
-        m.setattr(R, "refine_rounds", spy)
+        statuses = spy_statuses(m)
         new = render(cfg)
     with monkeypatch.context() as m:
         m.setattr(refine_module, "rounds", python_rounds)
@@ -86,7 +94,7 @@ def test_rounds_render_what_the_python_loop_renders(root, monkeypatch, path, siz
 
 
 @pytest.mark.parametrize("d, cap, batch", [(2, 8, 64), (3, 4, 7), (5, 8, 33)])
-def test_rounds_grow_the_arrays_and_build_the_python_loops_tree(d, cap, batch):
+def test_rounds_grow_the_arrays_and_build_the_python_loops_tree(d, cap, batch, monkeypatch):
     """A tree built with the smallest arrays: the rounds grow them (GROW) and end with the
     Python loop's tree, sample for sample."""
     from kdpar.samplers.kdpar.layout import REAL
@@ -101,7 +109,7 @@ def test_rounds_grow_the_arrays_and_build_the_python_loops_tree(d, cap, batch):
     scale = np.full(d, params.nonimage_extent)
     scale[:2] = (16, 16)
 
-    def grown(loop, statuses):
+    def grown(loop):
         tree = Tree(np.zeros(d), np.ones(d), cap, scale, prm)
         pts = np.random.default_rng(1).random((3 * cap, d))
         tree.add_samples(pts, REAL, oracle.evaluate(pts).rgb)
@@ -111,20 +119,9 @@ def test_rounds_grow_the_arrays_and_build_the_python_loops_tree(d, cap, batch):
                     0) == 700
         return tree
 
-    statuses: list[int] = []
-    original = R.refine_rounds
-
-    def spy(*args):
-        out = original(*args)
-        statuses.append(int(out[0]))
-        return out
-
-    R.refine_rounds = spy
-    try:
-        new = grown(refine_module.rounds, statuses)
-    finally:
-        R.refine_rounds = original
-    old = grown(python_rounds, statuses)
+    statuses = spy_statuses(monkeypatch)
+    new = grown(refine_module.rounds)
+    old = grown(python_rounds)
     assert R.GROW in statuses
     n = new.n_samples
     assert n == old.n_samples == 3 * cap + 700 and new.n_nodes == old.n_nodes
