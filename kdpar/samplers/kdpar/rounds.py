@@ -45,8 +45,10 @@ def rounds(tree: Tree, budget: int, batch: int, rng: np.random.Generator, oracle
         if status == R.EVAL:
             pts = tree.a.pts[idx[:pending]]
             rgb, aux = evaluate(oracle, pts, want_aux, strict, counts)
-            if aux is None:
-                aux = np.full((pending, 4), np.nan)
+            # C-contiguous float64 whatever the oracle returned: one compiled kernel
+            rgb = np.ascontiguousarray(rgb, np.float64)
+            aux = np.full((pending, 4), np.nan) if aux is None else \
+                np.ascontiguousarray(aux, np.float64)
             evaluated, pending = pending, 0
             evaluations += evaluated
         elif status == R.DONE:
