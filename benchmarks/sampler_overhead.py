@@ -133,9 +133,9 @@ def stages(name: str, size: int, spp: int, sampler_type: str = "kdpar") -> dict[
 
 KERNELS = {
     "kdpar.samplers.kdpar._kernels": ("insert_points", "update_leaves"),
-    "kdpar.samplers.kdpar._staged": ("stage_points", "node_variance", "pixel_allocation",
-                                     "pixel_errors", "add_pixel_stats", "sample_density",
-                                     "pixel_sums", "leaf_of_samples"),
+    "kdpar.samplers.kdpar._staged": ("stage_points", "node_variance", "leaf_extents",
+                                     "pixel_allocation", "pixel_errors", "add_pixel_stats",
+                                     "sample_density", "pixel_sums", "leaf_of_samples"),
     "kdpar.samplers.kdpar.staged": ("dilated", "proportional_counts", "own_base_points",
                                     "sobol_uint32", "find_outliers"),
 }

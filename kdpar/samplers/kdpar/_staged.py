@@ -9,6 +9,7 @@ column (hierarchical sample warping: at every split the point goes left with pro
 ``mass(left) / mass(node)`` and its coordinate is rescaled into the child), so they follow
 the density and keep the sequence's stratification.
 
+* :func:`leaf_extents`      every leaf's volume beyond x and y, once a stage;
 * :func:`pixel_allocation`  ``sum_L q_L vol(L cap P)`` for every pixel of the window;
 * :func:`warp_pixel`        the warped points of one pixel;
 * :func:`stage_points`      every pixel's warped points of one stage;
@@ -35,18 +36,29 @@ def _overlap(a0, a1, b0, b1):
 
 
 @njit(cache=True)
-def pixel_allocation(t, q, win, out):
-    """``out[k] = sum_L q[L] vol(L cap column(P_k))`` over the leaves with ``q > 0``;
-    ``win = (x0, y0, w, h, W, H)`` is the pixel window, ``out`` is ``(h w,)``."""
-    x0, y0, w, h, width, height = win
+def leaf_extents(t, out):
+    """``out[L]``: leaf L's volume beyond x and y (the product of its extents along the
+    dimensions 2..; 1 for inner nodes). A pixel's column spans the whole subspace box
+    there, so this is the leaf's volume inside any column it meets, per unit of its
+    (x, y) overlap (:func:`pixel_allocation`, :func:`_masses`)."""
     d = t.lo.shape[1]
+    for node in range(t.cnt[0].nodes):
+        out[node] = 1.0
+        if t.split_dim[node] < 0:
+            for j in range(2, d):
+                out[node] *= t.hi[node, j] - t.lo[node, j]
+
+
+@njit(cache=True)
+def pixel_allocation(t, q, rest, win, out):
+    """``out[k] = sum_L q[L] vol(L cap column(P_k))`` over the leaves with ``q > 0``;
+    ``rest`` is :func:`leaf_extents`, ``win = (x0, y0, w, h, W, H)`` the pixel window,
+    ``out`` is ``(h w,)``."""
+    x0, y0, w, h, width, height = win
     out[:] = 0.0
     for node in range(t.cnt[0].nodes):
         if t.split_dim[node] >= 0 or t.band[node] != 0 or q[node] <= 0.0:
             continue
-        rest = 1.0
-        for j in range(2, d):
-            rest *= t.hi[node, j] - t.lo[node, j]
         i0 = max(int(math.floor(t.lo[node, 0] * width)), x0)
         i1 = min(int(math.ceil(t.hi[node, 0] * width)), x0 + w)
         j0 = max(int(math.floor(t.lo[node, 1] * height)), y0)
@@ -58,7 +70,7 @@ def pixel_allocation(t, q, win, out):
             for ii in range(i0, i1):
                 ox = _overlap(t.lo[node, 0], t.hi[node, 0], ii / width, (ii + 1) / width)
                 if ox > 0.0:
-                    out[(jj - y0) * w + (ii - x0)] += q[node] * ox * oy * rest
+                    out[(jj - y0) * w + (ii - x0)] += q[node] * ox * oy * rest[node]
 
 
 @njit(cache=True)
@@ -103,8 +115,8 @@ def _masses(t_lo, t_hi, split_dim, split_val, left, q, c_lo, c_hi, mass, order, 
     (:func:`_column_root`) meeting the box C (written into ``mass``); returns the number of
     nodes visited (their ids in ``order``, parents first). C is a pixel's column: beyond x
     and y it spans the whole subspace box, so a leaf's volume there is its own extent,
-    ``rest[node]`` (the product over dimensions 2.., made once a stage: one multiply in
-    place of D - 2, measured 0.51 -> 0.40 us a sample in 7-D). The tree comes as its arrays,
+    ``rest[node]`` (:func:`leaf_extents`, made once a stage: one multiply in place of
+    D - 2, measured 0.51 -> 0.40 us a sample in 7-D). The tree comes as its arrays,
     not the tuple: a call with the tuple copies all of it (measured 0.35 us a call)."""
     n = 0
     order[0] = start
@@ -195,15 +207,15 @@ def inside_box(pts, lo, hi, out):
 
 
 @njit(cache=True)
-def stage_points(t, q, counts, win, box_lo, box_hi, table, seq, mix, uniform, out_pts,
+def stage_points(t, q, rest, counts, win, box_lo, box_hi, table, seq, mix, uniform, out_pts,
                  out_pix, out_seq, out_leaf):
     """The warped points of one stage: pixel ``k`` of the window gets ``counts[k]`` points,
     the next ones of its sequence (``seq``, a :class:`~.layout.Sequences`: a pixel whose
     whole column lies in the subspace continues its base-layer sequence, after its ``b``
-    base points; a pixel shared with other subspaces uses the subspace's own sequence).
-    Returns the number written into ``out_pts`` / ``out_pix`` (the window pixel of each) /
-    ``out_leaf`` (the leaf of each, a descent's start for ``insert_points``); ``seq.used``
-    is advanced."""
+    base points; a pixel shared with other subspaces uses the subspace's own sequence);
+    ``rest`` is :func:`leaf_extents`. Returns the number written into ``out_pts`` /
+    ``out_pix`` (the window pixel of each) / ``out_leaf`` (the leaf of each, a descent's
+    start for ``insert_points``); ``seq.used`` is advanced."""
     x0, y0, w, h, width, height = win
     d = t.lo.shape[1]
     mass = np.zeros(t.lo.shape[0])
@@ -215,11 +227,6 @@ def stage_points(t, q, counts, win, box_lo, box_hi, table, seq, mix, uniform, ou
     lo = np.empty(d)
     hi = np.empty(d)
     seeds = np.empty(d, np.uint32)
-    rest = np.ones(t.cnt[0].nodes)             # a leaf's extent beyond x, y (see _masses)
-    for node in range(t.cnt[0].nodes):
-        if t.split_dim[node] < 0:
-            for j in range(2, d):
-                rest[node] *= t.hi[node, j] - t.lo[node, j]
     m = 0
     start = 0
     for k in range(w * h):

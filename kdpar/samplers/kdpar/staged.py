@@ -334,7 +334,9 @@ def refine_staged(config: Config, task: Task, oracle: Oracle) -> Staged:
         q = np.zeros(tree.n_nodes)
         q[leaves] = np.sqrt(sig2[leaves])
         q[leaves] += 1e-3 * q[leaves].max() + 1e-12
-        S.pixel_allocation(tree.a, q, win, alloc)
+        rest = np.empty(tree.n_nodes)
+        S.leaf_extents(tree.a, rest)
+        S.pixel_allocation(tree.a, q, rest, win, alloc)
         # across pixels, by each pixel's funding error (the base pass's at the first stage):
         # Cycles' half-buffer estimate (unweighted: the warped share is small), dilated
         n_now = stats.n
@@ -377,7 +379,7 @@ def refine_staged(config: Config, task: Task, oracle: Oracle) -> Staged:
         pix = np.empty(budget, np.int64)
         pseq = np.empty(budget, np.int64)
         leaf = np.empty(budget, np.int64)
-        m = S.stage_points(tree.a, q, n_pix, win, lo, hi, table, seq, mix,
+        m = S.stage_points(tree.a, q, rest, n_pix, win, lo, hi, table, seq, mix,
                            uniform[:, s].copy(), pts, pix, pseq, leaf)
         assert m == budget
         tree.a.stage_q[leaves, s] = q[leaves]
