@@ -245,26 +245,11 @@ class FunctionOracle:
         pass
 
     # -- point evaluation ---------------------------------------------------------------
-    def _edge_position(self, points: np.ndarray, offset: float) -> np.ndarray:
-        e = np.full(len(points), offset)
-        for name, a in self._slopes.items():
-            e += a * (points[:, self._dims.index(name)] - 0.5)
-        return e
-
     def scalar(self, points: np.ndarray) -> np.ndarray:
-        """The integrand's weight in [0, 1] (or the Gaussian/spike profile) at ``points``."""
-        p = self.params
-        x, y = points[:, 0], points[:, 1]
-        if p.name == "disc":
-            return ((x - p.center[0]) ** 2 + (y - p.center[1]) ** 2 < p.radius ** 2).astype(float)
-        if p.name == "gaussian":
-            r2 = (x - p.center[0]) ** 2 + (y - p.center[1]) ** 2
-            return np.exp(-r2 / (2 * p.sigma ** 2))
-        if p.name == "spike":
-            half = 0.5 * p.line_width_px / self.width
-            e = self._edge_position(points, p.offset)
-            return ((x >= e - half) & (x < e + half)).astype(float)
-        return (x < self._edge_position(points, p.offset)).astype(float)
+        """The integrand's weight in [0, 1] (or the Gaussian/spike profile) at ``points``:
+        :func:`function_batch` with inside 1 and outside 0."""
+        weight = self._args[:-2] + (np.ones(3), np.zeros(3))
+        return function_batch(np.ascontiguousarray(points, np.float64), *weight, False)[0][:, 0]
 
     def evaluate(self, points: np.ndarray, want_aux: bool = False) -> OracleResult:
         points = np.asarray(points, dtype=np.float64)

@@ -105,11 +105,29 @@ def test_rgb_mixes_inside_and_outside():
     np.testing.assert_allclose(img[:, 0], [[2, 1, 0]] * 4, atol=1e-12)
 
 
+def numpy_scalar(o: FunctionOracle, points: np.ndarray) -> np.ndarray:
+    """The integrands of the module docstring written with numpy, apart from the kernel."""
+    p = o.params
+    x, y = points[:, 0], points[:, 1]
+    if p.name == "disc":
+        return ((x - p.center[0]) ** 2 + (y - p.center[1]) ** 2 < p.radius ** 2).astype(float)
+    if p.name == "gaussian":
+        r2 = (x - p.center[0]) ** 2 + (y - p.center[1]) ** 2
+        return np.exp(-r2 / (2 * p.sigma ** 2))
+    e = np.full(len(points), p.offset)
+    for dim, a in p.slopes().items():
+        e += a * (points[:, o.dimensions.index(dim)] - 0.5)
+    if p.name == "spike":
+        half = 0.5 * p.line_width_px / o.width
+        return ((x >= e - half) & (x < e + half)).astype(float)
+    return (x < e).astype(float)
+
+
 @pytest.mark.parametrize("name", sorted(DIMENSIONS))
 def test_jitted_kernel_is_evaluate_and_the_scalar_formula(name):
     """evaluate runs the jitted kernel that jitted_evaluator hands out; it mixes inside
-    and outside by the numpy formula of ``scalar`` (exactly; gaussian's exp is libm's in
-    the kernel, numpy's in ``scalar``: within an ulp or two)."""
+    and outside by the numpy formula of the integrand (exactly; gaussian's exp is libm's
+    in the kernel, numpy's here: within an ulp or two)."""
     from numba import njit
 
     from tests.support.faulty_oracle import FaultyOracle, FaultyParams
@@ -126,7 +144,11 @@ def test_jitted_kernel_is_evaluate_and_the_scalar_formula(name):
     rgb, depth, vel = inside_numba(pts, args)
     np.testing.assert_array_equal(rgb, o.evaluate(pts).rgb)
     assert np.isinf(depth).all() and not vel.any()
-    g = o.scalar(pts)[:, None]
+    g = numpy_scalar(o, pts)[:, None]
+    if name == "gaussian":
+        np.testing.assert_allclose(o.scalar(pts), g[:, 0], rtol=1e-15, atol=0)
+    else:
+        np.testing.assert_array_equal(o.scalar(pts), g[:, 0])
     mix = o.inside * g if name in ("gaussian", "spike") else (o.inside - o.outside) * g
     if name == "gaussian":
         np.testing.assert_allclose(rgb, o.outside + mix, rtol=1e-15, atol=0)
