@@ -267,30 +267,38 @@ def draw_doublings(config: Config, oracle: Oracle, sums: PixelSums, extra: np.nd
 
 @njit(cache=True)
 def _half_buffer_error(n, mean, n_half, s_half, splits, relmse, eps, out):
-    """Step 2 with half buffers, pixel by pixel: the mean over the ``splits`` half buffers
-    of (mean - half mean)^2 (E = Var(I)), per channel, optionally over mean^2 + eps, summed
-    over RGB; 0 where no half buffer is partial. (The same operations, in the same order,
-    as the array form it replaced: 0.4-0.8 s of whole-image passes at 1 M pixels.)"""
+    """Step 2 with half buffers, pixel by pixel (:func:`half_buffer_error_of`). (The same
+    operations, in the same order, as the array form it replaced: 0.4-0.8 s of whole-image
+    passes at 1 M pixels.)"""
     for i in range(n.shape[0]):
-        acc = np.zeros(3)
-        k = 0.0
-        for b in range(splits):
-            nb = n_half[i, b]
-            if nb > 0 and nb < n[i]:
-                for c in range(3):
-                    e = mean[i, c] - s_half[i, b, c] / nb
-                    acc[c] += e * e
-                k += 1.0
-        if k > 0.0:
-            total = 0.0
+        out[i] = half_buffer_error_of(n[i], mean[i], n_half[i], s_half[i], splits, relmse,
+                                      eps)
+
+
+@njit(cache=True)
+def half_buffer_error_of(n, mean, n_half, s_half, splits, relmse, eps):
+    """One pixel's step 2 with half buffers: the mean over the ``splits`` half buffers of
+    (mean - half mean)^2 (E = Var(I)), per channel, optionally over mean^2 + eps, summed
+    over RGB; 0 where no half buffer is partial. ``n``: its samples, ``mean`` (3,),
+    ``n_half`` (splits,) and ``s_half`` (splits, 3): its half buffers' counts and sums."""
+    acc = np.zeros(3)
+    k = 0.0
+    for b in range(splits):
+        nb = n_half[b]
+        if nb > 0 and nb < n:
             for c in range(3):
-                d2 = acc[c] / k
-                if relmse:
-                    d2 = d2 / (mean[i, c] * mean[i, c] + eps)   # relMSE's weight of a pixel
-                total += d2
-            out[i] = total
-        else:
-            out[i] = 0.0
+                e = mean[c] - s_half[b, c] / nb
+                acc[c] += e * e
+            k += 1.0
+    if k == 0.0:
+        return 0.0
+    total = 0.0
+    for c in range(3):
+        d2 = acc[c] / k
+        if relmse:
+            d2 = d2 / (mean[c] * mean[c] + eps)   # relMSE's weight of a pixel
+        total += d2
+    return total
 
 
 def funding_error(error: np.ndarray, n: np.ndarray, n0: int, width: int,

@@ -195,8 +195,8 @@ class KdparSampler:
             t2 = time.perf_counter()
             outliers = st.pop("outlier_samples")     # reconstruct_staged's, for sample_record
             channels["subspace"] = np.where(channels["weight"] > 0, float(task.id), -np.inf)
-            base = task.data.get("base_rgb")
-            real = int((len(base) if base is not None else len(task.data.get("points", ())))
+            base = task.data.get("prelude_rgb")
+            real = int(len(task.data.get("points", ())) + (len(base) if base is not None else 0)
                        + st_ref.evaluations)
             stats = {**st, "fake_samples": 0, "rejected_candidates": 0, "fallback_darts": 0,
                      "darts": 0, "tree_bytes": st_ref.tree.nbytes(),

@@ -68,21 +68,11 @@ def run_prelude(config: Config, task: Task, oracle: Oracle) -> TaskResult:
                       evaluations=len(pts), sanitized=counts, payload=payload)
 
 
-def base_samples(task: Task, result: TaskResult, d: int, w: int, h: int
-                 ) -> dict[str, np.ndarray]:
-    """A subspace's whole base layer, its prepare samples and then the prelude's: their
-    pixels, values, sequence indices and aux data (the points: :func:`.staged.base_points`)."""
-    data, pay = task.data, result.payload
-    aux_p = data.get("aux")
-    aux = None
-    if "aux" in pay:
-        aux = np.concatenate([aux_p if aux_p is not None else
-                              np.full((len(data["points"]), 4), np.nan), pay["aux"]])
-    return {"pix": np.concatenate([pixel_of(np.asarray(data["points"]).reshape(-1, d), w, h),
-                                   pay["pix"]]),
-            "rgb": np.concatenate([np.asarray(data["rgb"]).reshape(-1, 3), pay["rgb"]]),
-            "seq": np.concatenate([np.asarray(data["prepare_seq"], np.int64), pay["seq"]]),
-            "aux": aux}
+def base_pixels(task: Task, result: TaskResult, d: int, w: int, h: int) -> np.ndarray:
+    """The pixels of a subspace's whole base layer, in the order of
+    :func:`.staged.base_values`: its prepare samples', then its prelude task's."""
+    return np.concatenate([pixel_of(np.asarray(task.data["points"]).reshape(-1, d), w, h),
+                           result.payload["pix"]])
 
 
 def pixel_of(pts: np.ndarray, w: int, h: int) -> np.ndarray:
@@ -92,43 +82,34 @@ def pixel_of(pts: np.ndarray, w: int, h: int) -> np.ndarray:
     return row * w + col
 
 
-def first_pass(config: Config, layers: list[dict[str, np.ndarray]], b: int
-               ) -> tuple[np.ndarray, np.ndarray]:
-    """Every pixel's first-pass error and funding over the whole image (``pixel_adaptive``'s
-    estimate and dilation, from the base layer's ``b`` points per pixel)."""
-    from kdpar.samplers.allocation import PixelSums
-    from kdpar.samplers.pixel_adaptive import PixelAdaptiveParams, funding_error, pixel_error
+def first_pass(config: Config, prelude: list[Task], results: dict[int, TaskResult],
+               pixels: list[np.ndarray], b: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Every pixel's samples, first-pass error and funding over the whole image
+    (``pixel_adaptive``'s estimate and dilation, from the base layer's ``b`` points per
+    pixel): ``pixels[l]`` are the pixels of subspace ``prelude[l]``'s base layer
+    (:func:`base_pixels`; its prepare samples, then ``results``' prelude samples)."""
+    from kdpar.metrics import RELMSE_EPS
+    from kdpar.samplers.kdpar._first_pass import count_pixels, pixel_errors, place_samples
+    from kdpar.samplers.pixel_adaptive import PixelAdaptiveParams, funding_error
 
     w, h = config.image.width, config.image.height
-    sums = PixelSums.empty(0, h, w)
-    for layer in layers:
-        depth = layer["aux"][:, 0] if layer["aux"] is not None else None
-        flat = layer["pix"]
-        if len(flat) == 0:
-            continue
-        # each layer's sums over the pixel window it touches (not the whole image: 37
-        # bincounts of W x H per subspace cost 0.15 us a sample at 512 x 512; nor its whole
-        # rows, which a tall subspace makes the whole image), added in at that window: the
-        # same additions, in the same order, as adding them over the whole image
-        row, col = np.divmod(flat, w)
-        r0, r1 = int(row.min()), int(row.max()) + 1
-        c0, c1 = int(col.min()), int(col.max()) + 1
-        band = PixelSums.empty(0, r1 - r0, c1 - c0, sums.n_half.shape[1])
-        band.add((row - r0) * (c1 - c0) + (col - c0), layer["seq"], layer["rgb"], depth)
-        win = (slice(r0, r1), slice(c0, c1))
-        for name in ("n", "s", "s2", "n_half", "s_half"):
-            whole = getattr(sums, name)
-            part = getattr(band, name)
-            whole.reshape(h, w, *whole.shape[1:])[win] += part.reshape(r1 - r0, c1 - c0,
-                                                                       *part.shape[1:])
-        if band.depth is not None:
-            if sums.depth is None:
-                sums.depth, sums.depth_n = np.zeros(w * h), np.zeros(w * h, np.int64)
-            sums.depth.reshape(h, w)[win] += band.depth.reshape(r1 - r0, c1 - c0)
-            sums.depth_n.reshape(h, w)[win] += band.depth_n.reshape(r1 - r0, c1 - c0)
     pa = PixelAdaptiveParams(type="pixel_adaptive")
-    err = pixel_error(sums, pa)
-    return err, funding_error(err, sums.n, max(b, 1), w, pa, FIRST_DILATION)
+    n = np.zeros(w * h, np.int64)
+    for pix in pixels:
+        count_pixels(pix, n)
+    first = np.concatenate([[0], np.cumsum(n)]).astype(np.int64)
+    fill = first[:-1].copy()
+    total = int(first[-1])
+    rgb, seq, layer = np.empty((total, 3)), np.empty(total, np.int64), np.empty(total, np.int32)
+    for lay, (t, pix) in enumerate(zip(prelude, pixels, strict=True)):
+        m = len(t.data["prepare_seq"])
+        pay = results[t.id].payload
+        place_samples(pix[:m], np.asarray(t.data["rgb"], np.float64).reshape(-1, 3),
+                      np.asarray(t.data["prepare_seq"], np.int64), lay, fill, rgb, seq, layer)
+        place_samples(pix[m:], pay["rgb"], pay["seq"], lay, fill, rgb, seq, layer)
+    err = np.empty(w * h)
+    pixel_errors(first, rgb, seq, layer, pa.splits, pa.weighting == "relmse", RELMSE_EPS, err)
+    return n, err, funding_error(err, n, max(b, 1), w, pa, FIRST_DILATION)
 
 
 def replan(config: Config, plan: Plan, results: list[TaskResult], d: int) -> Plan:
@@ -137,35 +118,36 @@ def replan(config: Config, plan: Plan, results: list[TaskResult], d: int) -> Pla
     w, h = config.image.width, config.image.height
     by_id = {r.id: r for r in results}
     prelude = sorted(plan.prelude, key=lambda t: t.id)
-    layers = [base_samples(t, by_id[t.id], d, w, h) for t in prelude]
+    pixels = [base_pixels(t, by_id[t.id], d, w, h) for t in prelude]
     b = int(prelude[0].data["base"]) if prelude else 1
-    err, fund = first_pass(config, layers, b)
-    count = np.bincount(np.concatenate([x["pix"] for x in layers]),
-                        minlength=w * h).astype(np.float64)
+    n, err, fund = first_pass(config, prelude, by_id, pixels, b)
+    count = n.astype(np.float64)
     # a pixel of error e ends up with samples in proportion to about sqrt(e) (Neyman's
     # allocation, which pixel_adaptive's rounds approach as each pixel's error falls with
     # its samples): eq. 9's eps_i is what the subspace's pixels will ask for in the end
     need = np.sqrt(fund) ** (2.0 * p.budget_power) / np.maximum(count, 1)
-    eps = np.array([need[x["pix"]].sum() for x in layers])
+    eps = np.array([need[pix].sum() for pix in pixels])
     vols = np.array([float(np.prod(np.asarray(t.data["hi"]) - np.asarray(t.data["lo"])))
                      for t in prelude])
-    initial = np.array([len(x["pix"]) for x in layers], np.int64)
+    initial = np.array([len(pix) for pix in pixels], np.int64)
     final, raw, flat = subspace_budgets(eps, vols, initial, config.total_samples,
                                         int(plan.stats.get("prepare_capacity_used", 1)),
                                         p.budget_volume_share)
-    grid_err = err.reshape(h, w)
+    halo = np.pad(err.reshape(h, w), HALO)
     grid_fund = fund.reshape(h, w)
     tasks = []
-    for i, (t, x) in enumerate(zip(prelude, layers, strict=True)):
+    for i, t in enumerate(prelude):
         y0, y1, x0, x1 = pixel_window(np.asarray(t.data["lo"]), np.asarray(t.data["hi"]), w, h)
-        # the prepare points and ids stay: the task makes its base points again from them
-        data = {k: v for k, v in t.data.items()
-                if k not in ("subspace", "rgb", "aux", "prepare_seq", "band_points")}
+        # the prepare points and ids stay: the task makes its base points again from them;
+        # its base layer's values go on as they came (.staged.base_values joins them)
+        pay = by_id[t.id].payload
+        data = {k: v for k, v in t.data.items() if k not in ("subspace", "band_points")}
         data.update({
             "final": int(final[i]), "budget": int(final[i] - initial[i]),
-            "base_rgb": x["rgb"], "base_aux": x["aux"], "base_seq": x["seq"],
+            "prelude_rgb": pay["rgb"], "prelude_seq": pay["seq"],
+            "prelude_aux": pay.get("aux"),
             "funding": grid_fund[y0:y1, x0:x1].copy(),
-            "halo": np.pad(grid_err, HALO)[y0:y1 + 2 * HALO, x0:x1 + 2 * HALO].copy(),
+            "halo": halo[y0:y1 + 2 * HALO, x0:x1 + 2 * HALO].copy(),
         })
         tasks.append(Task(id=int(t.data["subspace"]), samples=int(final[i]), data=data,
                           done_before=int(initial[i])))

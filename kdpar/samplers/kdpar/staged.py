@@ -112,10 +112,26 @@ def own_base_points(task: Task, w: int, h: int, d: int, seed: int
 
 def base_points(task: Task, w: int, h: int, d: int, seed: int) -> np.ndarray:
     """The points of a final task's base layer, in the order of
-    :func:`.base_pass.base_samples`: the prepare stage's, then those its prelude task
+    :func:`base_values`: the prepare stage's, then those its prelude task
     evaluated (made again, bit for bit: the prelude does not send them back)."""
     own, _ = own_base_points(task, w, h, d, seed)
     return np.concatenate([np.asarray(task.data["points"]).reshape(-1, d), own])
+
+
+def base_values(data: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """The values, sequence indices and aux data (None without) of a final task's base
+    layer, in the order of :func:`base_points`: the prepare stage's, then its prelude
+    task's (:func:`.base_pass.replan` hands both on as they came: the main process copies
+    none of them)."""
+    prep_seq = np.asarray(data["prepare_seq"], np.int64)
+    rgb = np.concatenate([np.asarray(data["rgb"]).reshape(-1, 3), data["prelude_rgb"]])
+    seq = np.concatenate([prep_seq, data["prelude_seq"]])
+    aux = None
+    if data.get("prelude_aux") is not None:
+        aux_p = data.get("aux")
+        aux = np.concatenate([aux_p if aux_p is not None else
+                              np.full((len(prep_seq), 4), np.nan), data["prelude_aux"]])
+    return rgb, seq, aux
 
 
 HALF_BUFFERS = 6      # Cycles' half buffer and 5 more (bits 0-5 of the sequence index)
@@ -261,11 +277,11 @@ def refine_staged(config: Config, task: Task, oracle: Oracle) -> Staged:
     tree.a.split_rule[0] = 1 if p.split_rule == "variation" else 0
     counts = sanitize.empty_counts()
     evaluations = 0
-    if "base_rgb" not in data:                # the prepare samples; the task does the rest
+    if "prelude_rgb" not in data:             # the prepare samples; the task does the rest
         idx = tree.add_samples(np.asarray(data["points"]), REAL, np.asarray(data["rgb"]),
                                data.get("aux"))
         tree.a.seq[idx] = np.asarray(data["prepare_seq"])
-    if "base_rgb" in data:                    # the base pass evaluated the base layer
+    if "prelude_rgb" in data:                 # the base pass evaluated the base layer
         # in 2-D inserted in van der Corput order, not pixel by pixel (stored pixel by
         # pixel, as the sums over a pixel's samples run): a leaf splits at the median of
         # samples spread over it, so the tree stays about log2(N / U) deep (row-major
@@ -275,9 +291,10 @@ def refine_staged(config: Config, task: Task, oracle: Oracle) -> Staged:
         # more nodes, and the darts' warp costs more than the inserts save (soft_shadow
         # 512 x 512: refine 0.98 -> 1.24 us a sample, in process, same run)
         base = base_points(task, w, h, d, config.seed)
-        idx = tree.add_samples(base, REAL, np.asarray(data["base_rgb"]), data.get("base_aux"),
+        rgb, seq, aux = base_values(data)
+        idx = tree.add_samples(base, REAL, rgb, aux,
                                order=spread_order(len(base)) if d == 2 else None)
-        tree.a.seq[idx] = np.asarray(data["base_seq"])
+        tree.a.seq[idx] = seq
         own, own_seq = np.zeros((0, d)), np.zeros(0, np.int64)
     else:
         own, own_seq = own_base_points(task, w, h, d, config.seed)

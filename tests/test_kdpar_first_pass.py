@@ -1,0 +1,66 @@
+"""The base pass's whole-image error (``_first_pass``) against the sums it replaced: every
+layer summed over its own pixel window with ``PixelSums``, added in layer order, then
+``pixel_adaptive``'s step 2."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from kdpar.metrics import RELMSE_EPS
+from kdpar.samplers.allocation import PixelSums
+from kdpar.samplers.kdpar._first_pass import count_pixels, pixel_errors, place_samples
+from kdpar.samplers.pixel_adaptive import PixelAdaptiveParams, pixel_error
+
+
+def _windowed(layers, w, h):
+    """The old first pass: each layer's sums over the window it touches, added in."""
+    sums = PixelSums.empty(0, h, w)
+    for pix, seq, rgb in layers:
+        row, col = np.divmod(pix, w)
+        r0, r1, c0, c1 = row.min(), row.max() + 1, col.min(), col.max() + 1
+        band = PixelSums.empty(0, r1 - r0, c1 - c0)
+        band.add((row - r0) * (c1 - c0) + (col - c0), seq, rgb, None)
+        for name in ("n", "s", "s2", "n_half", "s_half"):
+            whole, part = getattr(sums, name), getattr(band, name)
+            whole.reshape(h, w, *whole.shape[1:])[r0:r1, c0:c1] += part.reshape(
+                r1 - r0, c1 - c0, *part.shape[1:])
+    return sums.n, pixel_error(sums, PixelAdaptiveParams(type="pixel_adaptive"))
+
+
+def _sorted(layers, w, h):
+    pa = PixelAdaptiveParams(type="pixel_adaptive")
+    n = np.zeros(w * h, np.int64)
+    for pix, _, _ in layers:
+        count_pixels(pix, n)
+    first = np.concatenate([[0], np.cumsum(n)]).astype(np.int64)
+    fill = first[:-1].copy()
+    total = int(first[-1])
+    rgb, seq, layer = np.empty((total, 3)), np.empty(total, np.int64), np.empty(total, np.int32)
+    for lay, (pix, s, r) in enumerate(layers):
+        half = len(pix) // 2            # a layer placed in two parts, as replan does
+        place_samples(pix[:half], r[:half], s[:half], lay, fill, rgb, seq, layer)
+        place_samples(pix[half:], r[half:], s[half:], lay, fill, rgb, seq, layer)
+    err = np.empty(w * h)
+    pixel_errors(first, rgb, seq, layer, pa.splits, pa.weighting == "relmse", RELMSE_EPS, err)
+    return n, err
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_pixel_order_sums_equal_the_windowed_sums_bit_for_bit(seed):
+    rng = np.random.default_rng(seed)
+    w, h = 23, 17
+    layers = []
+    for _ in range(7):    # overlapping windows: many pixels get samples of several layers
+        x0, y0 = rng.integers(0, w - 4), rng.integers(0, h - 4)
+        x1, y1 = rng.integers(x0 + 1, w + 1), rng.integers(y0 + 1, h + 1)
+        m = int(rng.integers(200, 600))
+        pix = rng.integers(y0, y1, m) * w + rng.integers(x0, x1, m)
+        rgb = rng.random((m, 3)) * rng.choice([1e-3, 1.0, 50.0], (m, 1))
+        layers.append((pix.astype(np.int64), rng.integers(0, 64, m).astype(np.int64), rgb))
+    n_old, err_old = _windowed(layers, w, h)
+    n_new, err_new = _sorted(layers, w, h)
+    np.testing.assert_array_equal(n_new, n_old)
+    assert (err_old > 0).sum() > w * h // 4            # the case is not trivial
+    # the same additions in the same order: equal to the bit, not merely close
+    np.testing.assert_array_equal(err_new.view(np.int64), err_old.view(np.int64))
