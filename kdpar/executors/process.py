@@ -38,6 +38,7 @@ import contextlib
 import multiprocessing as mp
 import os
 import signal
+import sys
 import time
 from collections import deque
 from collections.abc import Iterator, Sequence
@@ -77,16 +78,17 @@ class ProcessParams(PluginParams):
 
 
 def _worker_main(conn) -> None:
-    """A worker's loop: receive ``(fn, config, task)``, send back the outcome."""
+    """A worker's loop: receive ``(fn, config, task)``, send back the outcome; then leave
+    without the interpreter's teardown (:func:`_leave`)."""
     faults.single_threaded_numba()
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     while True:
         try:
             msg = conn.recv()
         except (EOFError, OSError):
-            return
+            _leave()
         if msg is None:
-            return
+            _leave()
         if msg[0] == "warm":
             _warm(msg[1], msg[2])
             continue
@@ -102,7 +104,21 @@ def _worker_main(conn) -> None:
         try:
             conn.send((kind, task.id, out, faults.peak_rss_mb()))
         except (BrokenPipeError, OSError):
-            return
+            _leave()
+
+
+def _leave() -> None:
+    """End this worker: close its oracles (external programs), flush, and exit at once.
+    A spawned interpreter's teardown (every module, numba's and LLVM's state) took 0.45-0.76
+    s, and the parent waits for it after the last task (measured: the pool's close on
+    three_balls, 4 runs)."""
+    from kdpar import worker
+
+    worker.close_all()
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(Exception):
+            stream.flush()
+    os._exit(0)
 
 
 def _warm(config: Config, plugins: dict[str, dict[str, str]]) -> None:
