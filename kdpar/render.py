@@ -40,7 +40,7 @@ from kdpar.memory import children_peak_rss_mb, self_peak_rss_mb
 from kdpar.metrics import all_metrics
 from kdpar.oracle import ExactOracle, Oracle
 from kdpar.preferred_batch import with_preferred_batch
-from kdpar.samplers.base import PRELUDE_ID, Plan, TaskResult
+from kdpar.samplers.base import PRELUDE_ID, Plan, Task, TaskResult
 
 ProgressFn = Callable[[int, int, int, int], None]  # samples done, N_T, tasks done, tasks
 
@@ -68,6 +68,7 @@ class _Tasks:
     results: list[TaskResult]
     resumed: int
     seconds: float
+    here: int = 0       # tasks run in this process while no worker was ready
 
 
 class RenderJob:
@@ -83,6 +84,7 @@ class RenderJob:
     def __init__(self, config: Config):
         self.t_start = time.perf_counter()
         self.config = config
+        self.prelude_here = 0     # prelude tasks run in this process (plan_stage)
         self.oracle: Oracle
         self.oracle, self.sampler = worker.worker_objects(config)
         # the oracle's preferred batch size, when the config sets no sampler.batch_size
@@ -175,8 +177,10 @@ def plan_stage(job: RenderJob, ckpt: Checkpoint | None, resume: bool,
             raise ValueError("a plan with a prelude needs an executor")
         t0 = time.perf_counter()
         pre = task_stage(executor, job.config, Plan(tasks=plan.prelude), ckpt, resume,
-                         progress)
+                         progress, local=lambda t: job.sampler.run_task(job.config, t,
+                                                                        job.oracle))
         t1 = time.perf_counter()
+        job.prelude_here = pre.here
         plan = job.sampler.replan(job.config, job.oracle, plan, pre.results)
         t2 = time.perf_counter()
         stages = {"plan": seconds + t2 - t0, "prepare": seconds, "prelude": t1 - t0,
@@ -190,9 +194,16 @@ def exact_reference(job: RenderJob) -> np.ndarray:
 
 
 def task_stage(executor: Executor, config: Config, plan: Plan, ckpt: Checkpoint | None,
-               resume: bool, progress: ProgressFn | None) -> _Tasks:
+               resume: bool, progress: ProgressFn | None,
+               local: Callable[[Task], TaskResult] | None = None) -> _Tasks:
     """Run the plan's unfinished tasks through ``executor.map``, checkpointing each result
-    as it arrives, and report progress (samples done, N_T, tasks done, tasks)."""
+    as it arrives, and report progress (samples done, N_T, tasks done, tasks).
+
+    With ``local`` (the prelude's: the job's own sampler and oracle), this process runs the
+    smallest tasks itself while no worker is ready yet (:meth:`Executor.ready`): it would
+    otherwise wait for the workers to start. A task is a pure function of the config, so
+    where it runs changes no pixel; one that raises here goes to the executor (its retries
+    and its message)."""
     results = list(ckpt.load_results({t.id for t in plan.tasks}).values()) \
         if ckpt is not None and resume else []
     if config.output.save_samples:   # a task checkpointed without its samples runs again
@@ -216,18 +227,34 @@ def task_stage(executor: Executor, config: Config, plan: Plan, ckpt: Checkpoint 
         running[task_id] = points
         show()
 
-    executor.on_progress = on_progress
-    show()
-    preload()   # the write stage's imports, while this process waits for the tasks
-    t0 = time.perf_counter()
-    for res in executor.map(worker.run_task, config, todo):
+    def finished(res: TaskResult) -> None:
+        nonlocal done
         if ckpt is not None:
             ckpt.save_result(res)
         results.append(res)
         running.pop(res.id, None)
         done += res.samples - before.get(res.id, 0)
         show()
-    return _Tasks(results, resumed, time.perf_counter() - t0)
+
+    executor.on_progress = on_progress
+    show()
+    t0 = time.perf_counter()
+    here: set[int] = set()
+    if local is not None:
+        for task in sorted(todo, key=lambda t: (t.samples, t.id)):
+            if executor.ready():
+                break
+            try:
+                res = local(task)
+            except Exception:   # the executor meets it again, with its retries
+                break
+            here.add(task.id)
+            finished(res)
+        todo = [t for t in todo if t.id not in here]
+    preload()   # the write stage's imports, while this process waits for the tasks
+    for res in executor.map(worker.run_task, config, todo):
+        finished(res)
+    return _Tasks(results, resumed, time.perf_counter() - t0, len(here))
 
 
 def render_stats(job: RenderJob, plan: Plan, tasks: _Tasks, executor: Executor, film: Film,
@@ -264,6 +291,7 @@ def render_stats(job: RenderJob, plan: Plan, tasks: _Tasks, executor: Executor, 
         **_memory_stats(dict(executor.worker_peak_rss_mb)),
         "worker_processes": len(executor.worker_peak_rss_mb),
         "resumed_tasks": tasks.resumed,
+        "prelude_tasks_in_main": job.prelude_here,
         "retried_tasks": executor.retried,
         "reference": reference_name,
         "metrics": _finite(metrics),

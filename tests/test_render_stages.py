@@ -54,3 +54,34 @@ def test_hash_once_and_scene_parsed_once_per_render(root, tmp_path, monkeypatch)
                            "--set", "samples.spp=1", "--quiet")
     assert code == 0, err
     assert hashes[0] == 1 and parses[0] == 1
+
+
+def _ready_after(monkeypatch, calls: int) -> None:
+    """The serial executor's ready() answers False ``calls`` times, then True."""
+    from kdpar.executors.serial import SerialExecutor
+
+    left = [calls]
+
+    def ready(self) -> bool:
+        left[0] -= 1
+        return left[0] < 0
+
+    monkeypatch.setattr(SerialExecutor, "ready", ready)
+
+
+def test_prelude_tasks_run_here_while_no_worker_is_ready_change_no_pixel(monkeypatch):
+    import numpy as np
+
+    from kdpar.render import render
+    from tests.helpers import function_config
+
+    cfg = function_config("soft_shadow", 96, 96, 32, sampler="kdpar")
+    plain = render(cfg)
+    tasks = plain.stats["tasks"]
+    assert tasks >= 3 and plain.stats["prelude_tasks_in_main"] == 0
+    for calls, here in ((1, 1), (10 ** 6, tasks)):   # some here and the rest in "workers"
+        _ready_after(monkeypatch, calls)
+        r = render(cfg)
+        assert r.stats["prelude_tasks_in_main"] == here
+        np.testing.assert_array_equal(r.image, plain.image)
+        assert r.stats["samples"] == plain.stats["samples"] == cfg.total_samples

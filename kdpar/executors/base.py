@@ -12,6 +12,9 @@ member                       meaning
 ``map(fn, config, tasks)``   call ``fn(config, task)`` for every task, wherever it likes
                              (this process, a pool, a cluster), and yield the results as
                              they complete, in any order
+``ready()``                  whether a worker can start a task now (False while every
+                             one is still starting: then the render may run a prelude
+                             task in this process meanwhile). Default: True.
 ``close()``                  release the workers. Default: nothing.
 ``on_progress``              set by the render: ``on_progress(task_id, points)`` with the
                              points a running task has evaluated so far (an executor may
@@ -65,6 +68,10 @@ class Executor(ABC):
     @abstractmethod
     def map(self, fn: TaskFn, config: Config, tasks: Sequence[Task]) -> Iterator[TaskResult]:
         """Run ``fn(config, task)`` for each task; yield results as they complete."""
+
+    def ready(self) -> bool:
+        """Whether a worker can start a task now (default: always)."""
+        return True
 
     def close(self) -> None:
         """Release workers (default: nothing to release)."""

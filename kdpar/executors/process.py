@@ -91,6 +91,8 @@ def _worker_main(conn) -> None:
             _leave()
         if msg[0] == "warm":
             _warm(msg[1], msg[2])
+            with contextlib.suppress(BrokenPipeError, OSError):
+                conn.send(("ready", None, None, 0.0))
             continue
         _, fn, config, task, plugins = msg
         registry.adopt(plugins)
@@ -165,6 +167,20 @@ class _Worker:
         child.close()
         self.task: Task | None = None
         self.started = 0.0
+        self.ready = False      # its warm-up is done (or it died: map() deals with that)
+
+    def poll_ready(self) -> bool:
+        """Whether this idle worker has finished its warm-up (reads its "ready")."""
+        if not self.ready:
+            try:
+                while self.conn.poll():
+                    if self.conn.recv()[0] == "ready":
+                        self.ready = True
+            except (EOFError, OSError):
+                self.ready = True
+            if not self.proc.is_alive():
+                self.ready = True
+        return self.ready
 
     def stop(self, graceful: bool) -> None:
         if graceful and self.proc.is_alive():
@@ -200,6 +216,10 @@ class ProcessExecutor(Executor):
             w = self._spawn()
             with contextlib.suppress(OSError):
                 w.conn.send(("warm", config, registry.exported()))
+
+    def ready(self) -> bool:
+        """Whether a worker has finished its warm-up (none started: True, map starts them)."""
+        return not self._pool or any(w.task is not None or w.poll_ready() for w in self._pool)
 
     def map(self, fn: TaskFn, config: Config, tasks: Sequence[Task]) -> Iterator[TaskResult]:
         queue = deque(largest_first(tasks))
@@ -278,6 +298,9 @@ class ProcessExecutor(Executor):
             except (EOFError, OSError):
                 dead = True
                 break
+            if kind == "ready":
+                w.ready = True
+                continue
             if kind == "started":
                 w.started = time.monotonic()
                 continue
