@@ -52,14 +52,16 @@ def _run(cfg, repeats: int):
         t0 = time.perf_counter()
         r = render(cfg)
         wall = time.perf_counter() - t0
-        cpu = _cpu() - c0
+        # the pool's workers are the fork server's children: they report their own CPU
+        cpu = _cpu() - c0 + (r.stats.get("worker_cpu_s") or 0.0)
         if best is None or wall < best[0]:
             best = (wall, r.stats, r.film.channels["rgb"].copy(), cpu)
     return best
 
 
 def _cpu() -> float:
-    """CPU seconds (user + system) of this process and of its finished descendants."""
+    """CPU seconds (user + system) of this process and of its finished children (a Dask
+    LocalCluster's workers; not the process pool's, see :func:`_run`)."""
     me = resource.getrusage(resource.RUSAGE_SELF)
     kids = resource.getrusage(resource.RUSAGE_CHILDREN)
     return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime

@@ -290,6 +290,8 @@ def render_stats(job: RenderJob, plan: Plan, tasks: _Tasks, executor: Executor, 
         "stages_s": {**stages, "task_cpu": sum(r.seconds for r in results)},
         **_memory_stats(dict(executor.worker_peak_rss_mb)),
         "worker_processes": len(executor.worker_peak_rss_mb),
+        "worker_cpu_s": sum(executor.worker_cpu_s.values())
+        if executor.worker_cpu_s else None,
         "resumed_tasks": tasks.resumed,
         "prelude_tasks_in_main": job.prelude_here,
         "retried_tasks": executor.retried,

@@ -101,6 +101,26 @@ def test_workers_are_single_threaded_and_build_their_oracle_once(tmp_path):
     assert len(by_pid) == 2  # both workers took tasks
     assert all(len(oracles) == 1 for oracles in by_pid.values())  # one oracle per process
     assert set(ex.worker_peak_rss_mb) == set(by_pid)
+    # the workers are not this process's children: they report their CPU themselves
+    assert set(ex.worker_cpu_s) == set(by_pid) and min(ex.worker_cpu_s.values()) > 0
+
+
+def test_workers_take_the_parents_environment_as_it_is_when_they_start(tmp_path,
+                                                                       monkeypatch):
+    from kdpar.executors.process import ProcessExecutor
+    from kdpar.samplers.base import Task
+    from tests.support.probe import probe
+
+    cfg = make_config(tmp_path)
+    for value in ("first", "second"):    # the fork server started before the second
+        monkeypatch.setenv("KDPAR_TEST_PROBE", value)
+        ex = ProcessExecutor(workers=1)
+        try:
+            ex.start(cfg)
+            got = [r.stats for r in ex.map(probe, cfg, [Task(id=0, samples=1)])]
+        finally:
+            ex.close()
+        assert got[0]["probe_env"] == value and got[0]["env"] == "1"
 
 
 class _MapOnly(Executor):

@@ -21,6 +21,8 @@ member                       meaning
                              never call it; a finished task counts anyway)
 ``worker_peak_rss_mb``       ``{worker: peak RSS in MiB}`` of the workers that ran tasks;
                              empty when the tasks ran in this process
+``worker_cpu_s``             ``{worker: CPU seconds}`` at its last result, where the
+                             executor learns it (stats.json ``worker_cpu_s``: their sum)
 ``retried``                  failed attempts that were retried (``retried_tasks``)
 ===========================  ==============================================================
 
@@ -59,6 +61,7 @@ class Executor(ABC):
     def __init__(self) -> None:
         self.on_progress: ProgressFn | None = None
         self.worker_peak_rss_mb: dict[Any, float] = {}
+        self.worker_cpu_s: dict[Any, float] = {}
         self.retried = 0
 
     def start(self, config: Config, tasks: int | None = None) -> None:

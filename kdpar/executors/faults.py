@@ -145,6 +145,14 @@ def peak_rss_mb() -> float:
     return self_peak_rss_mb()
 
 
+def cpu_s() -> float:
+    """This process's CPU seconds so far (user + system)."""
+    import resource
+
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return r.ru_utime + r.ru_stime
+
+
 def single_threaded_numba() -> None:
     """Make numba single-threaded in this process (before numba is imported)."""
     os.environ["NUMBA_NUM_THREADS"] = "1"

@@ -15,9 +15,16 @@ parameter           default     meaning
                                 row band
 ==================  ==========  =========================================================
 
-Workers are started with ``spawn`` (no inherited state, safe with numba and threads) and
-with ``NUMBA_NUM_THREADS=1`` in their environment, so processes, not threads, share the
-cores. Each worker builds its oracle once (:mod:`kdpar.worker` caches it) and runs one task
+Workers are forked from multiprocessing's fork server (``forkserver``: a fresh
+interpreter, started once per main process, that has imported :data:`PRELOAD`; no state of
+the main process is inherited, so this is as safe with numba and threads as ``spawn``),
+with ``NUMBA_NUM_THREADS=1``, so processes, not threads, share the cores. Each one first
+takes the parent's ``os.environ`` and ``sys.path`` as they are when it starts. The pool
+starts from a thread (the first fork waits for the server's imports), so the main process
+plans meanwhile. Against ``spawn``: a worker is ready (imports, oracle, warm-up) in
+0.92-0.99 s instead of 1.00-1.17 s, and the two workers' imports are made once, not twice,
+which on two cores leaves the CPU to the main process's prepare and prelude.
+Each worker builds its oracle once (:mod:`kdpar.worker` caches it) and runs one task
 at a time: the parent hands a task to an idle worker over a pipe (largest tasks first), so
 it always knows which task a worker holds. When a worker dies (its pipe closes or its
 process sentinel fires) its task goes back to the queue and a new worker replaces it; an
@@ -28,8 +35,11 @@ the parent stops them.
 Of the :class:`~kdpar.executors.base.Executor` interface the pool implements all:
 ``start(config)`` spawns the workers and builds their oracles while the parent plans,
 ``on_progress(task_id, points_evaluated)`` is called a few times per second per running
-task, ``worker_peak_rss_mb`` maps a worker's pid to its peak RSS (MiB, reported with each
-result) and ``retried`` counts the failed attempts that were retried.
+task, ``worker_peak_rss_mb`` and ``worker_cpu_s`` map a worker's pid to its peak RSS (MiB)
+and CPU seconds (both reported with each result: the workers are the fork server's
+children, so the parent's ``RUSAGE_CHILDREN`` does not count them), ``ready()`` is True
+once a worker has finished its warm-up, and ``retried`` counts the failed attempts that
+were retried.
 """
 
 from __future__ import annotations
@@ -39,6 +49,7 @@ import multiprocessing as mp
 import os
 import signal
 import sys
+import threading
 import time
 from collections import deque
 from collections.abc import Iterator, Sequence
@@ -57,6 +68,9 @@ from kdpar.registry import Plugin
 from kdpar.samplers.base import Task, TaskResult
 
 JOIN_TIMEOUT_S = 5.0
+# imported once by the fork server: every worker forked from it starts with them
+PRELOAD = ["kdpar.executors.process", "kdpar.worker", "kdpar.warm", "kdpar.samplers.kdpar",
+           "kdpar.samplers.sobol", "oracles.analytic", "oracles.functions"]
 
 
 def largest_first(tasks: Sequence[Task]) -> list[Task]:
@@ -89,6 +103,9 @@ def _worker_main(conn) -> None:
             _leave()
         if msg is None:
             _leave()
+        if msg[0] == "env":
+            _adopt_environment(msg[1], msg[2])
+            continue
         if msg[0] == "warm":
             _warm(msg[1], msg[2])
             with contextlib.suppress(BrokenPipeError, OSError):
@@ -104,16 +121,25 @@ def _worker_main(conn) -> None:
         out = faults.run_guarded(fn, config, task, report)
         kind = "failed" if isinstance(out, faults.Failure) else "done"
         try:
-            conn.send((kind, task.id, out, faults.peak_rss_mb()))
+            conn.send((kind, task.id, out, (faults.peak_rss_mb(), faults.cpu_s())))
         except (BrokenPipeError, OSError):
             _leave()
 
 
+def _adopt_environment(environ: dict[str, str], path: list[str]) -> None:
+    """The parent's environment and ``sys.path`` as they are when it starts this worker (a
+    worker is forked from the fork server, which has them as they were when it started)."""
+    os.environ.clear()
+    os.environ.update(environ)
+    os.environ["NUMBA_NUM_THREADS"] = "1"
+    sys.path[:] = path
+
+
 def _leave() -> None:
     """End this worker: close its oracles (external programs), flush, and exit at once.
-    A spawned interpreter's teardown (every module, numba's and LLVM's state) took 0.45-0.76
-    s, and the parent waits for it after the last task (measured: the pool's close on
-    three_balls, 4 runs)."""
+    An interpreter's teardown (every module, numba's and LLVM's state) took 0.45-0.76 s in a
+    spawned worker, and the parent waits for it after the last task (the pool's close on
+    three_balls, 4 runs); a forked one never runs its ``atexit`` handlers at all."""
     from kdpar import worker
 
     worker.close_all()
@@ -165,6 +191,8 @@ class _Worker:
         with _child_environment():
             self.proc.start()
         child.close()
+        with contextlib.suppress(OSError):
+            self.conn.send(("env", dict(os.environ), list(sys.path)))
         self.task: Task | None = None
         self.started = 0.0
         self.ready = False      # its warm-up is done (or it died: map() deals with that)
@@ -197,14 +225,16 @@ class _Worker:
 
 
 class ProcessExecutor(Executor):
-    """A spawn-safe pool that knows which task each worker holds (see the module doc)."""
+    """A pool that knows which task each worker holds (see the module doc)."""
 
     def __init__(self, workers: int, retries: int = 2, task_timeout_s: float = 3600.0):
         super().__init__()
         self.workers = workers
         self.retries = retries
         self.task_timeout_s = task_timeout_s
-        self._ctx = mp.get_context("spawn")
+        self._ctx = mp.get_context("forkserver")
+        self._ctx.set_forkserver_preload(PRELOAD)
+        self._starting: threading.Thread | None = None
         self._pool: list[_Worker] = []
 
     def start(self, config: Config, tasks: int | None = None) -> None:
@@ -212,16 +242,32 @@ class ProcessExecutor(Executor):
         oracle for ``config`` now (while the parent plans), so that imports and oracle
         set-up overlap the plan stage."""
         n = self.workers if tasks is None else max(1, min(self.workers, tasks))
-        while len(self._pool) < n:
-            w = self._spawn()
-            with contextlib.suppress(OSError):
-                w.conn.send(("warm", config, registry.exported()))
+        plugins = registry.exported()
+
+        def spawn() -> None:
+            while len(self._pool) < n:
+                w = self._spawn()
+                with contextlib.suppress(OSError):
+                    w.conn.send(("warm", config, plugins))
+
+        self._starting = threading.Thread(target=spawn, name="kdpar-pool-start", daemon=True)
+        self._starting.start()
+
+    def _started(self) -> None:
+        """Wait for :meth:`start`'s thread (the first fork waits for the fork server)."""
+        if self._starting is not None:
+            self._starting.join()
+            self._starting = None
 
     def ready(self) -> bool:
         """Whether a worker has finished its warm-up (none started: True, map starts them)."""
+        if self._starting is not None and self._starting.is_alive():
+            return False
+        self._started()
         return not self._pool or any(w.task is not None or w.poll_ready() for w in self._pool)
 
     def map(self, fn: TaskFn, config: Config, tasks: Sequence[Task]) -> Iterator[TaskResult]:
+        self._started()
         queue = deque(largest_first(tasks))
         budget = faults.RetryBudget(self.retries)
         busy: list[_Worker] = []
@@ -294,7 +340,7 @@ class ProcessExecutor(Executor):
             try:
                 if not w.conn.poll():
                     break
-                kind, task_id, payload, rss = w.conn.recv()
+                kind, task_id, payload, usage = w.conn.recv()
             except (EOFError, OSError):
                 dead = True
                 break
@@ -307,7 +353,7 @@ class ProcessExecutor(Executor):
             if kind == "progress":
                 self.progress(task_id, payload)
                 continue
-            self.worker_peak_rss_mb[w.proc.pid] = rss
+            self.worker_peak_rss_mb[w.proc.pid], self.worker_cpu_s[w.proc.pid] = usage
             task = w.task
             w.task = None
             busy.remove(w)
@@ -356,6 +402,7 @@ class ProcessExecutor(Executor):
                 logger.warning("could not stop worker %s: %s", w.proc.pid, exc)
 
     def close(self) -> None:
+        self._started()
         self._shutdown(graceful=True)
 
 

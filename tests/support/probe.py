@@ -17,4 +17,5 @@ def probe(config, task, wrap_oracle=None) -> TaskResult:
                       evaluations=0, stats={
                           "pid": os.getpid(), "oracle": id(oracle),
                           "env": os.environ.get("NUMBA_NUM_THREADS"),
+                          "probe_env": os.environ.get("KDPAR_TEST_PROBE"),
                           "numba_threads": numba.config.NUMBA_NUM_THREADS})
