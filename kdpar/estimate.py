@@ -2,7 +2,7 @@
 
 A render's peak RSS is mostly fixed cost: the interpreter, numpy/scipy/numba, the oracle
 (its scene, meshes, BVH) and, in the main process, the image libraries of the write stage
-(colour-science, OpenImageIO, OpenEXR). That part is **measured** here, in this process:
+(OpenImageIO, OpenEXR). That part is **measured** here, in this process:
 the RSS after building the oracle and evaluating one sample (what a pool worker holds
 before its first task), then after loading the image libraries (the main process). The
 part that grows with the image is **estimated** from the config: the film's accumulation
@@ -106,8 +106,7 @@ def estimate_memory(config: Config, oracle: Oracle, tasks: int | None = None
     estimated data of ``config`` (see the module docstring)."""
     oracle.evaluate(np.full((1, len(oracle.dimensions)), 0.5))
     worker = current_rss_mb()
-    import colour  # noqa: F401  (the write stage's libraries, measured with the main process)
-    import OpenEXR  # noqa: F401
+    import OpenEXR  # noqa: F401  (the write stage's libraries, measured with the main process)
     import OpenImageIO  # noqa: F401
 
     main = max(current_rss_mb(), worker)

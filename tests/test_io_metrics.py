@@ -162,3 +162,20 @@ def test_crop_and_mosaic():
     np.testing.assert_array_equal(m[1:5, 1:6], a)
     np.testing.assert_array_equal(m[1:5, 7:12], b)
     assert np.all(m[0] == 0.5) and np.all(m[:, 6] == 0.5)
+
+
+def test_srgb_encode_is_colour_sciences_encoding_to_the_bit():
+    import colour
+
+    rng = np.random.default_rng(3)
+    linear = np.concatenate([
+        rng.random(200_000), rng.random(20_000) * 0.01, np.geomspace(1e-12, 1.0, 5_000),
+        [0.0, 0.0031308, np.nextafter(0.0031308, 1.0), np.nextafter(0.0031308, 0.0), 1.0,
+         1.5, -0.2, np.nan, np.inf, -np.inf, 0.25, 0.75]]).reshape(-1, 4, 3)
+    for exposure in (0.0, 1.5, -2.0):
+        scaled = np.clip(np.nan_to_num(linear * 2.0 ** exposure, nan=0.0, posinf=1.0),
+                         0.0, 1.0)
+        want = np.clip(colour.models.eotf_inverse_sRGB(scaled), 0.0, 1.0)
+        got = srgb_encode(linear, exposure)
+        np.testing.assert_array_equal(got.view(np.int64), want.view(np.int64))
+    assert float(srgb_encode(np.array(0.18))) == float(colour.models.eotf_inverse_sRGB(0.18))

@@ -61,26 +61,39 @@ _preload: threading.Thread | None = None
 
 
 def preload() -> None:
-    """Start importing colour-science (and OpenImageIO) in a background thread: 1-1.4 s
-    here, which the write stage would otherwise spend after the render, serially. A
-    render calls it as its tasks start, while this process mostly waits for its workers;
-    a later import waits for the thread's (the module lock), so nothing else changes."""
+    """Start importing OpenImageIO in a background thread, which the write stage would
+    otherwise do after the render, serially. A render calls it as its tasks start, while
+    this process mostly waits for its workers; a later import waits for the thread's (the
+    module lock), so nothing else changes. (colour-science, 1-1.4 s, is not needed to
+    write: :func:`srgb_encode`.)"""
     global _preload
     if _preload is None:
         def work() -> None:
-            import colour  # noqa: F401
             import OpenImageIO  # noqa: F401
 
         _preload = threading.Thread(target=work, name="kdpar-preload", daemon=True)
         _preload.start()
 
 
-def srgb_encode(linear: np.ndarray, exposure: float = 0.0) -> np.ndarray:
-    """Linear RGB to sRGB-encoded values in [0, 1] (IEC 61966-2-1 via colour-science)."""
-    import colour
+SRGB_LINEAR_MAX = 0.0031308   # IEC 61966-2-1: below it the encoding is linear
 
-    scaled = np.clip(np.nan_to_num(linear * 2.0 ** exposure, nan=0.0, posinf=1.0), 0.0, 1.0)
-    return np.clip(colour.models.eotf_inverse_sRGB(scaled), 0.0, 1.0)
+
+def srgb_encode(linear: np.ndarray, exposure: float = 0.0) -> np.ndarray:
+    """Linear RGB to sRGB-encoded values in [0, 1]: IEC 61966-2-1's encoding, the same
+    operations as colour-science's ``eotf_inverse_sRGB`` (equal to the bit:
+    tests/test_io_metrics.py), written out in place. Through colour-science it took 0.8 s
+    of a 1.5 s write stage at 1 M pixels (eight whole-image temporaries, each one's pages
+    touched for the first time), and the render had to import colour-science (1-1.4 s of
+    CPU beside the workers)."""
+    v = np.array(linear, dtype=np.float64)               # the one copy
+    v *= 2.0 ** exposure
+    v = np.asarray(np.nan_to_num(v, copy=False, nan=0.0, posinf=1.0))
+    np.clip(v, 0.0, 1.0, out=v)
+    curve = v > SRGB_LINEAR_MAX
+    top = v[curve]
+    v *= 12.92                                           # V = 12.92 L
+    v[curve] = 1.055 * top ** (1 / 2.4) - 0.055          # V = 1.055 L^(1/2.4) - 0.055
+    return np.clip(v, 0.0, 1.0, out=v)
 
 
 def srgb_decode(encoded: np.ndarray) -> np.ndarray:
