@@ -31,15 +31,23 @@ class Film:
     max_channels: set[str] = field(default_factory=set)
     nonfinite: dict[str, int] = field(default_factory=dict)
 
+    def reserve(self, result: TaskResult) -> None:
+        """Make (and so touch) the buffers of ``result``'s channels now, before any is added:
+        the render calls it as results arrive, while this process waits for the workers
+        (1 M pixels, 7 channels: 0.45-0.6 s of first page touches on this VM, which
+        ``combine`` paid after the last task)."""
+        for name, value in result.channels.items():
+            if name not in self.channels:
+                shape = (self.height, self.width) + value.shape[2:]
+                fill = -np.inf if name in result.max_channels else 0.0
+                self.channels[name] = np.full(shape, fill, dtype=np.float64)
+
     def add(self, result: TaskResult) -> None:
         y0, y1, x0, x1 = result.window
         self.max_channels.update(result.max_channels)
+        self.reserve(result)
         for name, value in result.channels.items():
-            buf = self.channels.get(name)
-            if buf is None:
-                shape = (self.height, self.width) + value.shape[2:]
-                fill = -np.inf if name in result.max_channels else 0.0
-                buf = self.channels[name] = np.full(shape, fill, dtype=np.float64)
+            buf = self.channels[name]
             if name in result.max_channels:
                 np.maximum(buf[y0:y1, x0:x1], value, out=buf[y0:y1, x0:x1])
             else:
@@ -86,9 +94,11 @@ class Film:
         return np.where(bad, fill, buf)
 
 
-def combine(width: int, height: int, results: list[TaskResult]) -> Film:
-    """Add ``results`` into a film in task-id order."""
-    film = Film(width, height)
+def combine(width: int, height: int, results: list[TaskResult], film: Film | None = None
+            ) -> Film:
+    """Add ``results`` into a film in task-id order (into ``film``, an empty one whose
+    buffers :meth:`Film.reserve` may have made, when given)."""
+    film = Film(width, height) if film is None else film
     for res in sorted(results, key=lambda r: r.id):
         film.add(res)
     return film

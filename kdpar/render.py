@@ -123,11 +123,13 @@ class RenderJob:
             plan, plan_times = plan_stage(self, ckpt, resume, executor, progress)
             if reference is None and isinstance(self.oracle, ExactOracle):
                 reference, reference_name = exact_reference(self), "exact"
-            tasks = task_stage(executor, config, plan, ckpt, resume, progress)
+            film = Film(config.image.width, config.image.height)
+            tasks = task_stage(executor, config, plan, ckpt, resume, progress,
+                               on_result=film.reserve)
         finally:
             executor.close()
         t0 = time.perf_counter()
-        film = combine(config.image.width, config.image.height, tasks.results)
+        film = combine(config.image.width, config.image.height, tasks.results, film)
         image, aovs = film.image(), film.aovs()
         t_combine = time.perf_counter() - t0
         stats = render_stats(self, plan, tasks, executor, film, image, reference,
@@ -195,7 +197,8 @@ def exact_reference(job: RenderJob) -> np.ndarray:
 
 def task_stage(executor: Executor, config: Config, plan: Plan, ckpt: Checkpoint | None,
                resume: bool, progress: ProgressFn | None,
-               local: Callable[[Task], TaskResult] | None = None) -> _Tasks:
+               local: Callable[[Task], TaskResult] | None = None,
+               on_result: Callable[[TaskResult], None] | None = None) -> _Tasks:
     """Run the plan's unfinished tasks through ``executor.map``, checkpointing each result
     as it arrives, and report progress (samples done, N_T, tasks done, tasks).
 
@@ -203,13 +206,16 @@ def task_stage(executor: Executor, config: Config, plan: Plan, ckpt: Checkpoint 
     smallest tasks itself while no worker is ready yet (:meth:`Executor.ready`): it would
     otherwise wait for the workers to start. A task is a pure function of the config, so
     where it runs changes no pixel; one that raises here goes to the executor (its retries
-    and its message)."""
+    and its message). ``on_result`` sees every result (resumed ones too) as it comes."""
     results = list(ckpt.load_results({t.id for t in plan.tasks}).values()) \
         if ckpt is not None and resume else []
     if config.output.save_samples:   # a task checkpointed without its samples runs again
         # (prelude tasks, PRELUDE_ID and up, hand a payload to replan, not samples)
         results = [r for r in results if r.sample_record is not None or r.id >= PRELUDE_ID]
     resumed = len(results)
+    if on_result is not None:
+        for res in results:
+            on_result(res)
     finished = {r.id for r in results}
     todo = [t for t in plan.tasks if t.id not in finished]
     # a task's samples a prelude already evaluated count as done from the start
@@ -227,8 +233,10 @@ def task_stage(executor: Executor, config: Config, plan: Plan, ckpt: Checkpoint 
         running[task_id] = points
         show()
 
-    def finished(res: TaskResult) -> None:
+    def take(res: TaskResult) -> None:
         nonlocal done
+        if on_result is not None:
+            on_result(res)
         if ckpt is not None:
             ckpt.save_result(res)
         results.append(res)
@@ -249,11 +257,11 @@ def task_stage(executor: Executor, config: Config, plan: Plan, ckpt: Checkpoint 
             except Exception:   # the executor meets it again, with its retries
                 break
             here.add(task.id)
-            finished(res)
+            take(res)
         todo = [t for t in todo if t.id not in here]
     preload()   # the write stage's imports, while this process waits for the tasks
     for res in executor.map(worker.run_task, config, todo):
-        finished(res)
+        take(res)
     return _Tasks(results, resumed, time.perf_counter() - t0, len(here))
 
 

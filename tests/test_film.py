@@ -41,3 +41,23 @@ def test_radiance_that_overflows_is_counted():
     film = combine(2, 1, [r])
     image = film.image()
     assert film.nonfinite == {"rgb": 1} and image[0, 0].tolist() == [0.0, 1.0, 1.0]
+
+
+def test_buffers_reserved_as_results_arrive_give_the_same_film():
+    from kdpar.film import Film
+
+    h, w = 2, 3
+    a = _result(0, (0, 2, 0, 2), rgb=np.full((2, 2, 3), 0.1), weight=np.ones((2, 2)),
+                subspace=np.zeros((2, 2)))
+    b = _result(1, (0, 1, 1, 3), rgb=np.full((1, 2, 3), 0.2), weight=np.ones((1, 2)),
+                subspace=np.ones((1, 2)))
+    plain = combine(w, h, [b, a])
+    film = Film(w, h)
+    film.reserve(b)                          # the order results arrive in, not the ids'
+    film.reserve(a)
+    assert film.channels["subspace"].min() == -np.inf    # a max channel starts at -inf
+    reserved = combine(w, h, [b, a], film)
+    assert reserved is film and set(film.channels) == set(plain.channels)
+    for name in plain.channels:
+        np.testing.assert_array_equal(film.channels[name], plain.channels[name])
+    assert film.aovs()["subspace"].tolist() == [[0.0, 1.0, 1.0], [0.0, 0.0, -1.0]]
