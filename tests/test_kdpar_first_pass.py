@@ -36,7 +36,7 @@ def _sorted(layers, w, h):
     first = np.concatenate([[0], np.cumsum(n)]).astype(np.int64)
     fill = first[:-1].copy()
     total = int(first[-1])
-    rgb, seq, layer = np.empty((total, 3)), np.empty(total, np.int64), np.empty(total, np.int32)
+    rgb, seq, layer = np.empty((total, 3)), np.empty(total, np.uint8), np.empty(total, np.int32)
     for lay, (pix, s, r) in enumerate(layers):
         half = len(pix) // 2            # a layer placed in two parts, as replan does
         place_samples(pix[:half], r[:half], s[:half], lay, fill, rgb, seq, layer)
@@ -57,10 +57,29 @@ def test_pixel_order_sums_equal_the_windowed_sums_bit_for_bit(seed):
         m = int(rng.integers(200, 600))
         pix = rng.integers(y0, y1, m) * w + rng.integers(x0, x1, m)
         rgb = rng.random((m, 3)) * rng.choice([1e-3, 1.0, 50.0], (m, 1))
-        layers.append((pix.astype(np.int64), rng.integers(0, 64, m).astype(np.int64), rgb))
+        layers.append((pix.astype(np.int64), rng.integers(0, 5000, m).astype(np.int64), rgb))
     n_old, err_old = _windowed(layers, w, h)
     n_new, err_new = _sorted(layers, w, h)
     np.testing.assert_array_equal(n_new, n_old)
     assert (err_old > 0).sum() > w * h // 4            # the case is not trivial
     # the same additions in the same order: equal to the bit, not merely close
     np.testing.assert_array_equal(err_new.view(np.int64), err_old.view(np.int64))
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_first_funding_is_funding_error_to_the_bit(seed):
+    from kdpar.samplers.kdpar._first_pass import first_funding
+    from kdpar.samplers.pixel_adaptive import funding_error
+
+    rng = np.random.default_rng(seed)
+    w, h = 37, 23
+    err = rng.random(w * h) ** 4 * rng.choice([0.0, 1e-6, 1.0, 30.0], w * h)
+    n = rng.integers(0, 9, w * h)
+    pa = PixelAdaptiveParams(type="pixel_adaptive")
+    for threshold in (0.0, 1.0):
+        pa_t = pa.model_copy(update={"threshold": threshold})
+        want = funding_error(err, n, 2, w, pa_t, 5)
+        got = np.empty(w * h)
+        first_funding(err, n, 2, w, threshold * float(err.reshape(h, w).mean()), 5, got)
+        assert (want > err).sum() > w * h // 10          # the dilation is exercised
+        np.testing.assert_array_equal(got.view(np.int64), want.view(np.int64))

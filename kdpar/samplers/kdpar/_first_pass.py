@@ -11,6 +11,8 @@ this virtual machine faults in slowly (1 M pixels: 0.8-3.6 s of replan, 0.45 s w
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
@@ -33,7 +35,7 @@ def place_samples(pix, rgb, seq, lay, fill, out_rgb, out_seq, out_layer):
         j = fill[pix[i]]
         for c in range(3):
             out_rgb[j, c] = rgb[i, c]
-        out_seq[j] = seq[i]
+        out_seq[j] = seq[i] & 255        # the half buffers' bits (at most 8)
         out_layer[j] = lay
         fill[pix[i]] += 1
 
@@ -80,3 +82,26 @@ def pixel_errors(first, rgb, seq, layer, splits, relmse, eps, err):
         for c in range(3):
             mean[c] = s[c] / n if n > 0 else 0.0
         err[p] = half_buffer_error_of(n, mean, nh, sh, splits, relmse, eps)
+
+
+@njit(cache=True)
+def first_funding(err, n, n0, width, level, size, out):
+    """``out``: ``pixel_adaptive.funding_error(err, n, n0, width, p, size)`` for the first
+    pass's parameters (no halo, dilation on, decay 1/2): a pixel's own error if above
+    ``level``, else (and at most) the largest such error in its ``size x size`` window
+    x (n0 / n)^(1/2). The window's maximum is exact in any order, so this equals the
+    whole-image filter to the bit, without its eight whole-image temporaries."""
+    height = err.shape[0] // width
+    r = size // 2
+    for y in range(height):
+        for x in range(width):
+            near = 0.0
+            for yy in range(max(0, y - r), min(height, y + r + 1)):
+                for xx in range(max(0, x - r), min(width, x + r + 1)):
+                    e = err[yy * width + xx]
+                    if e > level and e > near:
+                        near = e
+            p = y * width + x
+            own = err[p] if err[p] > level else 0.0
+            decay = math.sqrt(n0 / max(n[p], 1))        # (n0 / n)^(1/2), as numpy's ** 0.5
+            out[p] = max(own, near * decay)
