@@ -85,3 +85,17 @@ def test_prelude_tasks_run_here_while_no_worker_is_ready_change_no_pixel(monkeyp
         assert r.stats["prelude_tasks_in_main"] == here
         np.testing.assert_array_equal(r.image, plain.image)
         assert r.stats["samples"] == plain.stats["samples"] == cfg.total_samples
+
+
+def test_kdpar_turns_numpys_huge_pages_off_unless_told_otherwise():
+    import os
+    import subprocess
+    import sys
+
+    code = "import kdpar, os, numpy; print(os.environ['NUMPY_MADVISE_HUGEPAGE'])"
+    env = {k: v for k, v in os.environ.items() if k != "NUMPY_MADVISE_HUGEPAGE"}
+    for given, want in ((None, "0"), ("1", "1")):
+        run_env = env if given is None else {**env, "NUMPY_MADVISE_HUGEPAGE": given}
+        out = subprocess.run([sys.executable, "-c", code], env=run_env, capture_output=True,
+                             text=True, check=True)
+        assert out.stdout.strip() == want
