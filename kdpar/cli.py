@@ -46,6 +46,31 @@ def _path_option(value: str, option: str) -> Path:
         raise UserError(f"cannot resolve {value}: {exc}", None, option) from None
 
 
+def _start_pool_early(config_path: str, sets: tuple[str, ...]) -> None:
+    """Start the process pool's fork server now when the config will use the pool (its
+    ``executor.type``, read from the raw YAML and the ``--set`` overrides; ``process`` is
+    the default), so that its imports overlap loading and checking the config (about 0.5
+    s). A guess only: a config that fails to load later just leaves an idle server."""
+    import yaml
+
+    try:
+        with open(config_path, encoding="utf-8") as f:
+            raw = yaml.safe_load(f)
+        kind = ((raw or {}).get("executor") or {}).get("type", "process")
+        for item in sets:
+            key, _, value = item.partition("=")
+            if key.strip() == "executor.type":
+                kind = yaml.safe_load(value)
+            elif key.strip() == "executor":
+                kind = (yaml.safe_load(value) or {}).get("type", "process")
+    except Exception:   # the real load reports the problem
+        return
+    if kind == "process":
+        from kdpar.executors import fork_server
+
+        fork_server.start()
+
+
 def _load(config_path: str, sets: tuple[str, ...], seed: int | None = None):
     from kdpar.config import load_config, parse_overrides
 
@@ -89,6 +114,7 @@ def render(config: str, out: str | None, sets: tuple[str, ...], seed: int | None
     from kdpar.render import RenderJob, load_reference, write_outputs
 
     _setup_logging(quiet)
+    _start_pool_early(config, sets)
     if save_samples:
         sets = (*sets, "output.save_samples=true")
     cfg = _load(config, sets, seed)

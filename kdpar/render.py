@@ -83,6 +83,12 @@ class RenderJob:
 
     def __init__(self, config: Config):
         self.t_start = time.perf_counter()
+        if config.executor.type == "process":
+            # the pool's fork server imports kdpar while this process builds the oracle
+            # (the CLI has usually started it already: a second start does nothing)
+            from kdpar.executors import fork_server
+
+            fork_server.start()
         self.config = config
         self.prelude_here = 0     # prelude tasks run in this process (plan_stage)
         self.oracle: Oracle

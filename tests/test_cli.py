@@ -303,3 +303,23 @@ def test_reference_spp_is_bounded_like_samples_spp(cfg_path, tmp_path):
                            str(tmp_path / "r.png"))
     assert code == 2 and "a reference is a linear float EXR: name it .exr" in err
     assert not (tmp_path / "r.png").exists()
+
+
+def test_the_pool_is_started_early_only_for_a_config_that_uses_it(tmp_path, monkeypatch):
+    from kdpar import cli
+    from kdpar.executors import fork_server
+
+    started = []
+    monkeypatch.setattr(fork_server, "start", lambda: started.append(1))
+    cases = [("seed: 1\n", (), 1), ("executor: {type: serial}\n", (), 0),
+             ("seed: 1\n", ("executor.type=serial",), 0),
+             ("executor: {type: serial}\n", ("executor.type=process",), 1),
+             ("seed: 1\n", ("executor={type: dask}",), 0), ("executor: [\n", (), 0)]
+    for i, (text, sets, want) in enumerate(cases):
+        path = tmp_path / f"c{i}.yaml"
+        path.write_text(text)
+        started.clear()
+        cli._start_pool_early(str(path), sets)
+        assert len(started) == want, (text, sets)
+    cli._start_pool_early(str(tmp_path / "missing.yaml"), ())   # the real load reports it
+    assert len(started) == 0

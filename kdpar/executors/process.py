@@ -16,7 +16,8 @@ parameter           default     meaning
 ==================  ==========  =========================================================
 
 Workers are forked from multiprocessing's fork server (``forkserver``: a fresh
-interpreter, started once per main process, that has imported :data:`PRELOAD`; no state of
+interpreter, started once per main process, that has imported
+:data:`~kdpar.executors.fork_server.PRELOAD`; no state of
 the main process is inherited, so this is as safe with numba and threads as ``spawn``),
 with ``NUMBA_NUM_THREADS=1``, so processes, not threads, share the cores. Each one first
 takes the parent's ``os.environ`` and ``sys.path`` as they are when it starts. The pool
@@ -45,7 +46,6 @@ were retried.
 from __future__ import annotations
 
 import contextlib
-import multiprocessing as mp
 import os
 import signal
 import sys
@@ -60,19 +60,15 @@ from pydantic import Field
 
 from kdpar import registry
 from kdpar.config import Config, PluginParams
-from kdpar.executors import faults
+from kdpar.executors import faults, fork_server
 from kdpar.executors.base import Executor, TaskFn
+from kdpar.executors.fork_server import child_environment
 from kdpar.log import logger
 from kdpar.memory import live_peak_rss_mb
 from kdpar.registry import Plugin
 from kdpar.samplers.base import Task, TaskResult
 
 JOIN_TIMEOUT_S = 5.0
-# imported once by the fork server: every worker forked from it starts with them
-PRELOAD = ["kdpar.executors.process", "kdpar.worker", "kdpar.warm", "kdpar.samplers.kdpar",
-           "kdpar.samplers.sobol", "oracles.analytic", "oracles.functions"]
-
-
 def largest_first(tasks: Sequence[Task]) -> list[Task]:
     """Tasks by decreasing sample count (ties by id): the longest-processing-time-first rule
     keeps the last worker from finishing long after the others. The order cannot change the
@@ -169,26 +165,12 @@ def _warm(config: Config, plugins: dict[str, dict[str, str]]) -> None:
         pass
 
 
-@contextlib.contextmanager
-def _child_environment() -> Iterator[None]:
-    """``NUMBA_NUM_THREADS=1`` in the environment a child is spawned with."""
-    old = os.environ.get("NUMBA_NUM_THREADS")
-    os.environ["NUMBA_NUM_THREADS"] = "1"
-    try:
-        yield
-    finally:
-        if old is None:
-            del os.environ["NUMBA_NUM_THREADS"]
-        else:
-            os.environ["NUMBA_NUM_THREADS"] = old
-
-
 class _Worker:
     def __init__(self, ctx: Any):
         self.conn, child = ctx.Pipe(duplex=True)
         self.proc = ctx.Process(target=_worker_main, args=(child,), daemon=True,
                                 name="kdpar-worker")
-        with _child_environment():
+        with child_environment():
             self.proc.start()
         child.close()
         with contextlib.suppress(OSError):
@@ -232,8 +214,7 @@ class ProcessExecutor(Executor):
         self.workers = workers
         self.retries = retries
         self.task_timeout_s = task_timeout_s
-        self._ctx = mp.get_context("forkserver")
-        self._ctx.set_forkserver_preload(PRELOAD)
+        self._ctx = fork_server.context()
         self._starting: threading.Thread | None = None
         self._pool: list[_Worker] = []
 
