@@ -9,7 +9,7 @@ import pytest
 
 from kdpar.metrics import RELMSE_EPS
 from kdpar.samplers.allocation import PixelSums
-from kdpar.samplers.kdpar._first_pass import count_pixels, pixel_errors, place_samples
+from kdpar.samplers.kdpar._first_pass import first_pass_errors
 from kdpar.samplers.pixel_adaptive import PixelAdaptiveParams, pixel_error
 
 
@@ -29,21 +29,13 @@ def _windowed(layers, w, h):
 
 
 def _sorted(layers, w, h):
+    """The new one, each layer in two parts as replan hands them over."""
     pa = PixelAdaptiveParams(type="pixel_adaptive")
-    n = np.zeros(w * h, np.int64)
-    for pix, _, _ in layers:
-        count_pixels(pix, n)
-    first = np.concatenate([[0], np.cumsum(n)]).astype(np.int64)
-    fill = first[:-1].copy()
-    total = int(first[-1])
-    rgb, seq, layer = np.empty((total, 3)), np.empty(total, np.uint8), np.empty(total, np.int32)
+    parts = []
     for lay, (pix, s, r) in enumerate(layers):
-        half = len(pix) // 2            # a layer placed in two parts, as replan does
-        place_samples(pix[:half], r[:half], s[:half], lay, fill, rgb, seq, layer)
-        place_samples(pix[half:], r[half:], s[half:], lay, fill, rgb, seq, layer)
-    err = np.empty(w * h)
-    pixel_errors(first, rgb, seq, layer, pa.splits, pa.weighting == "relmse", RELMSE_EPS, err)
-    return n, err
+        half = len(pix) // 2
+        parts += [(lay, pix[:half], r[:half], s[:half]), (lay, pix[half:], r[half:], s[half:])]
+    return first_pass_errors(parts, w * h, pa.splits, pa.weighting == "relmse", RELMSE_EPS)
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
@@ -67,9 +59,8 @@ def test_pixel_order_sums_equal_the_windowed_sums_bit_for_bit(seed):
 
 
 @pytest.mark.parametrize("seed", [0, 1])
-def test_first_funding_is_funding_error_to_the_bit(seed):
-    from kdpar.samplers.kdpar._first_pass import first_funding
-    from kdpar.samplers.pixel_adaptive import funding_error
+def test_funding_kernel_is_the_whole_image_filter_to_the_bit(seed):
+    from kdpar.samplers.pixel_adaptive import _funding_arrays, funding_error
 
     rng = np.random.default_rng(seed)
     w, h = 37, 23
@@ -77,9 +68,10 @@ def test_first_funding_is_funding_error_to_the_bit(seed):
     n = rng.integers(0, 9, w * h)
     pa = PixelAdaptiveParams(type="pixel_adaptive")
     for threshold in (0.0, 1.0):
-        pa_t = pa.model_copy(update={"threshold": threshold})
-        want = funding_error(err, n, 2, w, pa_t, 5)
-        got = np.empty(w * h)
-        first_funding(err, n, 2, w, threshold * float(err.reshape(h, w).mean()), 5, got)
-        assert (want > err).sum() > w * h // 10          # the dilation is exercised
-        np.testing.assert_array_equal(got.view(np.int64), want.view(np.int64))
+        for size in (3, 5):
+            pa_t = pa.model_copy(update={"threshold": threshold})
+            level = threshold * float(err.reshape(h, w).mean())
+            want = _funding_arrays(err, n, 2, w, pa_t, size, level, None, None)
+            got = funding_error(err, n, 2, w, pa_t, size)       # the kernel's case
+            assert (want > err).sum() > w * h // 10          # the dilation is exercised
+            np.testing.assert_array_equal(got.view(np.int64), want.view(np.int64))

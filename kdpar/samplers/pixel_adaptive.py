@@ -88,6 +88,7 @@ Measured against the prototype of issue 11 (64x64, 8 seeds): ``docs/baselines.md
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 from typing import Literal
@@ -307,14 +308,29 @@ def funding_error(error: np.ndarray, n: np.ndarray, n0: int, width: int,
     """The error each pixel is funded by (step 3): its own if unconverged, else the largest
     error of an unconverged pixel in its ``size x size`` window x (n0 / n)^decay; 0 when
     nothing near is unconverged. ``halo_*``: errors of the rows just above and below
-    (``None`` at the image border)."""
+    (``None`` at the image border). Without halos, with the dilation and its default decay
+    1/2, one kernel does it in place (:func:`_dilated_funding`, equal to the whole-image
+    filter to the bit: 0.5 s of eight whole-image temporaries at 1 M pixels)."""
+    h = len(error) // width
+    level = p.threshold * float(error.reshape(h, width).mean()) if len(error) else 0.0
+    if halo_top is None and halo_bottom is None and p.dilation and p.dilation_decay == 0.5 \
+            and size % 2 == 1:
+        out = np.empty(len(error))
+        _dilated_funding(np.asarray(error, np.float64), n, n0, width, level, size, out)
+        return out
+    return _funding_arrays(error, n, n0, width, p, size, level, halo_top, halo_bottom)
+
+
+def _funding_arrays(error: np.ndarray, n: np.ndarray, n0: int, width: int,
+                    p: PixelAdaptiveParams, size: int, level: float,
+                    halo_top: np.ndarray | None, halo_bottom: np.ndarray | None) -> np.ndarray:
+    """:func:`funding_error` in whole-image arrays (any halo, dilation and decay)."""
     h = len(error) // width
     grid = error.reshape(h, width)
     pad = np.zeros((size // 2, width))
     top = pad if halo_top is None else np.vstack([pad[1:], halo_top[None, :]])
     bottom = pad if halo_bottom is None else np.vstack([halo_bottom[None, :], pad[1:]])
     full = np.concatenate([top, grid, bottom])
-    level = p.threshold * float(grid.mean()) if grid.size else 0.0
     unconverged = np.where(full > level, full, 0.0)[size // 2:size // 2 + h]
     if not p.dilation:
         return unconverged.ravel()
@@ -322,6 +338,28 @@ def funding_error(error: np.ndarray, n: np.ndarray, n0: int, width: int,
                           cval=0.0)[size // 2:size // 2 + h]
     decay = (n0 / np.maximum(n, 1).astype(np.float64)) ** p.dilation_decay
     return np.maximum(unconverged, near * decay.reshape(h, width)).ravel()
+
+
+@njit(cache=True)
+def _dilated_funding(err, n, n0, width, level, size, out):
+    """:func:`funding_error` without halos, with the dilation and decay 1/2, pixel by pixel:
+    a pixel's own error if above ``level``, else (and at most) the largest such error in its
+    ``size x size`` window x (n0 / n)^(1/2). A window's maximum is exact in any order, and
+    the errors kept are >= 0, so the image border's zeros change nothing."""
+    height = err.shape[0] // width
+    r = size // 2
+    for y in range(height):
+        for x in range(width):
+            near = 0.0
+            for yy in range(max(0, y - r), min(height, y + r + 1)):
+                for xx in range(max(0, x - r), min(width, x + r + 1)):
+                    e = err[yy * width + xx]
+                    if e > level and e > near:
+                        near = e
+            i = y * width + x
+            own = err[i] if err[i] > level else 0.0
+            decay = math.sqrt(n0 / max(n[i], 1))        # (n0 / n)^(1/2), as numpy's ** 0.5
+            out[i] = max(own, near * decay)
 
 
 def draw(config: Config, oracle: Oracle, sums: PixelSums, extra: np.ndarray,

@@ -11,8 +11,6 @@ this virtual machine faults in slowly (1 M pixels: 0.8-3.6 s of replan, 0.45 s w
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from numba import njit
 
@@ -84,24 +82,23 @@ def pixel_errors(first, rgb, seq, layer, splits, relmse, eps, err):
         err[p] = half_buffer_error_of(n, mean, nh, sh, splits, relmse, eps)
 
 
-@njit(cache=True)
-def first_funding(err, n, n0, width, level, size, out):
-    """``out``: ``pixel_adaptive.funding_error(err, n, n0, width, p, size)`` for the first
-    pass's parameters (no halo, dilation on, decay 1/2): a pixel's own error if above
-    ``level``, else (and at most) the largest such error in its ``size x size`` window
-    x (n0 / n)^(1/2). The window's maximum is exact in any order, so this equals the
-    whole-image filter to the bit, without its eight whole-image temporaries."""
-    height = err.shape[0] // width
-    r = size // 2
-    for y in range(height):
-        for x in range(width):
-            near = 0.0
-            for yy in range(max(0, y - r), min(height, y + r + 1)):
-                for xx in range(max(0, x - r), min(width, x + r + 1)):
-                    e = err[yy * width + xx]
-                    if e > level and e > near:
-                        near = e
-            p = y * width + x
-            own = err[p] if err[p] > level else 0.0
-            decay = math.sqrt(n0 / max(n[p], 1))        # (n0 / n)^(1/2), as numpy's ** 0.5
-            out[p] = max(own, near * decay)
+
+def first_pass_errors(parts: list[tuple[int, np.ndarray, np.ndarray, np.ndarray]],
+                      npix: int, splits: int, relmse: bool, eps: float
+                      ) -> tuple[np.ndarray, np.ndarray]:
+    """Every pixel's sample count and half-buffer error from ``parts``, ``(layer, pix,
+    rgb, seq)`` in layer order and each layer's samples in order (a layer may come in
+    several parts): count, counting sort (:func:`place_samples`), :func:`pixel_errors`."""
+    assert splits <= 8        # a sample's half buffers: the low byte of its sequence index
+    n = np.zeros(npix, np.int64)
+    for _, pix, _, _ in parts:
+        count_pixels(pix, n)
+    first = np.concatenate([[0], np.cumsum(n)]).astype(np.int64)
+    fill = first[:-1].copy()
+    total = int(first[-1])
+    rgb, seq, layer = np.empty((total, 3)), np.empty(total, np.uint8), np.empty(total, np.int32)
+    for lay, pix, values, index in parts:
+        place_samples(pix, values, index, lay, fill, rgb, seq, layer)
+    err = np.empty(npix)
+    pixel_errors(first, rgb, seq, layer, splits, relmse, eps, err)
+    return n, err

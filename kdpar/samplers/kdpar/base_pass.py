@@ -89,39 +89,20 @@ def first_pass(config: Config, prelude: list[Task], results: dict[int, TaskResul
     pixel): ``pixels[l]`` are the pixels of subspace ``prelude[l]``'s base layer
     (:func:`base_pixels`; its prepare samples, then ``results``' prelude samples)."""
     from kdpar.metrics import RELMSE_EPS
-    from kdpar.samplers.kdpar._first_pass import (
-        count_pixels,
-        first_funding,
-        pixel_errors,
-        place_samples,
-    )
+    from kdpar.samplers.kdpar._first_pass import first_pass_errors
     from kdpar.samplers.pixel_adaptive import PixelAdaptiveParams, funding_error
 
     w, h = config.image.width, config.image.height
     pa = PixelAdaptiveParams(type="pixel_adaptive")
-    n = np.zeros(w * h, np.int64)
-    for pix in pixels:
-        count_pixels(pix, n)
-    first = np.concatenate([[0], np.cumsum(n)]).astype(np.int64)
-    fill = first[:-1].copy()
-    total = int(first[-1])
-    assert pa.splits <= 8     # a sample's half buffers: the low byte of its sequence index
-    rgb, seq, layer = np.empty((total, 3)), np.empty(total, np.uint8), np.empty(total, np.int32)
+    parts = []
     for lay, (t, pix) in enumerate(zip(prelude, pixels, strict=True)):
         m = len(t.data["prepare_seq"])
         pay = results[t.id].payload
-        place_samples(pix[:m], np.asarray(t.data["rgb"], np.float64).reshape(-1, 3),
-                      np.asarray(t.data["prepare_seq"], np.int64), lay, fill, rgb, seq, layer)
-        place_samples(pix[m:], pay["rgb"], pay["seq"], lay, fill, rgb, seq, layer)
-    err = np.empty(w * h)
-    pixel_errors(first, rgb, seq, layer, pa.splits, pa.weighting == "relmse", RELMSE_EPS, err)
-    del rgb, seq, layer
-    if not (pa.dilation and pa.dilation_decay == 0.5):     # first_funding's parameters
-        return n, err, funding_error(err, n, max(b, 1), w, pa, FIRST_DILATION)
-    fund = np.empty(w * h)
-    level = pa.threshold * float(err.reshape(h, w).mean()) if len(err) else 0.0  # as funding_error
-    first_funding(err, n, max(b, 1), w, level, FIRST_DILATION, fund)
-    return n, err, fund
+        parts += [(lay, pix[:m], np.asarray(t.data["rgb"], np.float64).reshape(-1, 3),
+                   np.asarray(t.data["prepare_seq"], np.int64)),
+                  (lay, pix[m:], pay["rgb"], pay["seq"])]
+    n, err = first_pass_errors(parts, w * h, pa.splits, pa.weighting == "relmse", RELMSE_EPS)
+    return n, err, funding_error(err, n, max(b, 1), w, pa, FIRST_DILATION)
 
 
 def replan(config: Config, plan: Plan, results: list[TaskResult], d: int) -> Plan:
