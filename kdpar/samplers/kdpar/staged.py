@@ -277,10 +277,6 @@ def refine_staged(config: Config, task: Task, oracle: Oracle) -> Staged:
     tree.a.split_rule[0] = 1 if p.split_rule == "variation" else 0
     counts = sanitize.empty_counts()
     evaluations = 0
-    if "prelude_rgb" not in data:             # the prepare samples; the task does the rest
-        idx = tree.add_samples(np.asarray(data["points"]), REAL, np.asarray(data["rgb"]),
-                               data.get("aux"))
-        tree.a.seq[idx] = np.asarray(data["prepare_seq"])
     if "prelude_rgb" in data:                 # the base pass evaluated the base layer
         # in 2-D inserted in van der Corput order, not pixel by pixel (stored pixel by
         # pixel, as the sums over a pixel's samples run): a leaf splits at the median of
@@ -296,7 +292,10 @@ def refine_staged(config: Config, task: Task, oracle: Oracle) -> Staged:
                                order=spread_order(len(base)) if d == 2 else None)
         tree.a.seq[idx] = seq
         own, own_seq = np.zeros((0, d)), np.zeros(0, np.int64)
-    else:
+    else:                                     # the prepare samples; the task does the rest
+        idx = tree.add_samples(np.asarray(data["points"]), REAL, np.asarray(data["rgb"]),
+                               data.get("aux"))
+        tree.a.seq[idx] = np.asarray(data["prepare_seq"])
         own, own_seq = own_base_points(task, w, h, d, config.seed)
     for k in range(0, len(own), BATCH):
         pts = own[k:k + BATCH]
