@@ -13,7 +13,8 @@ from kdpar import sanitize
 from kdpar.render import render
 from kdpar.samplers import bands
 from kdpar.samplers.allocation import PixelSums, proportional_counts
-from kdpar.samplers.pixel_adaptive import doubling_counts, draw, first_spp
+from kdpar.samplers.doublings import doubling_counts
+from kdpar.samplers.pixel_adaptive import draw, first_spp
 from kdpar.samplers.sobol import sobol_points, sobol_uint32
 from kdpar.worker import build_oracle
 from tests.helpers import function_config

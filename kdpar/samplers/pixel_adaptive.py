@@ -113,6 +113,7 @@ from kdpar.samplers.allocation import (
     proportional_counts,
 )
 from kdpar.samplers.base import Plan, Task, TaskResult
+from kdpar.samplers.doublings import fitting_doublings, partial_counts
 from kdpar.samplers.sobol import scrambled_points, sobol_uint32
 
 
@@ -384,90 +385,6 @@ def draw(config: Config, oracle: Oracle, sums: PixelSums, extra: np.ndarray,
                                idx[a:b], d, base=base)
         sums.evaluate(config, oracle, flat[a:b], idx[a:b], pts, counts, log)
     return total
-
-
-def doubling_counts(priority: np.ndarray, n: np.ndarray, share: int, cap: int,
-                    positive: bool = True, skip: bool = False, rate: float = 1.0,
-                    per_sample: bool = True) -> np.ndarray:
-    """``counts: power_of_two``'s round: the extra samples of each pixel, n (2^j - 1) for j
-    doublings. The candidate doublings (pixel i's j-th, while n 2^(j+1) <= ``cap``) are
-    taken by decreasing predicted priority, ``priority`` x 2^(-rate j) (the error falling
-    as n^-rate, ``rate`` 1 being Monte Carlo's, slower than a net's) / 2^j with
-    ``per_sample`` (the cost doubles), ties by pixel and j; a doubling is taken while it
-    fits in what is left of ``share``: the round stops at the first that does not fit, or,
-    with ``skip``, passes over it to cheaper ones. With ``positive``, only pixels of
-    priority > 0. The sum is at most ``share``."""
-    prio = np.where(np.isfinite(priority), priority, 0.0)
-    n = np.asarray(n, np.int64)
-    levels = np.zeros(len(n), np.int64)       # doublings under the cap
-    ok = n > 0
-    levels[ok] = np.floor(np.log2(np.maximum(cap, 1) / n[ok])).astype(np.int64)
-    levels = np.maximum(levels, 0)
-    if positive:
-        levels[prio <= 0] = 0
-    pix = np.repeat(np.arange(len(n)), levels)
-    jj = np.arange(len(pix)) - np.repeat(np.cumsum(levels) - levels, levels)
-    step = 2.0 ** -(rate + (1.0 if per_sample else 0.0))
-    cand = prio[pix] * step ** jj
-    order = np.lexsort((jj, pix, -cand))
-    extra = np.zeros(len(n), np.int64)
-    _take_doublings(pix[order], jj[order], n, int(share), skip, extra)
-    return extra
-
-
-@njit(cache=True)
-def _take_doublings(pix, jj, n, share, skip, extra):
-    """Take the sorted candidate doublings (pixel, j) in order while they fit (see
-    :func:`doubling_counts`); ``extra`` receives n (2^j - 1) per pixel."""
-    done = np.zeros(n.shape[0], np.int64)
-    left = share
-    for k in range(pix.shape[0]):
-        i = pix[k]
-        if done[i] != jj[k]:
-            continue                  # an earlier doubling of this pixel was passed over
-        c = n[i] << jj[k]
-        if c <= left:
-            done[i] += 1
-            extra[i] += c
-            left -= c
-            if left == 0:
-                break
-        elif not skip:
-            break
-
-
-def fitting_doublings(priority: np.ndarray, n: np.ndarray, share: int, rest: int, cap: int,
-                      **kw) -> np.ndarray:
-    """The first of these that spends anything (:func:`doubling_counts`, ``kw`` passed
-    on): the doublings in order while they fit ``share``; those that fit ``rest``, passing
-    over the ones that do not; the same over pixels without an error too."""
-    extra = doubling_counts(priority, n, share, cap, **kw)
-    if extra.sum() == 0:
-        extra = doubling_counts(priority, n, rest, cap, skip=True, **kw)
-    if extra.sum() == 0:
-        extra = doubling_counts(priority, n, rest, cap, positive=False, skip=True, **kw)
-    return extra
-
-
-def partial_counts(priority: np.ndarray, n: np.ndarray, left: int, cap: int) -> np.ndarray:
-    """What no doubling can spend: the highest-priority pixels under ``cap`` take the next
-    points of their sequence, at most n - 1 each (less than a doubling), until ``left``
-    is spent; the remainder, if any, fills the room under the cap in index order."""
-    extra = np.zeros(len(n), np.int64)
-    order = np.argsort(-np.where(np.isfinite(priority), priority, 0.0), kind="stable")
-    for i in order:
-        if left <= 0:
-            break
-        k = min(left, max(0, int(n[i]) - 1), cap - int(n[i]))
-        extra[i] = k
-        left -= k
-    for i in range(len(n)):
-        if left <= 0:
-            break
-        k = min(left, cap - int(n[i]) - int(extra[i]))
-        extra[i] += k
-        left -= k
-    return extra
 
 
 def _priority(weight: np.ndarray, n: np.ndarray, p: PixelAdaptiveParams) -> np.ndarray:

@@ -361,6 +361,72 @@ def add_pixel_stats(stats, pts, rgb, seq, win):
 
 
 @njit(cache=True)
+def add_in_octaves(stats, pts, rgb, seq, win, relmse, eps, history_rate, acc, cnt):
+    """``counts: power_of_two``: :func:`add_pixel_stats` octave by octave of the sequence
+    index (0, 1, 2-3, 4-7, ...); after each octave every pixel it reached that now holds
+    2^m >= 2 samples records its net-half error e (``pixel_adaptive._net_half_error``:
+    the relMSE-weighted squared difference of the mean to the mean of the samples of
+    index bit m - 1 set, summed over RGB) into its history: acc += e 2^(history_rate m),
+    cnt += 1 (``pixel_adaptive.NetHistory``)."""
+    x0, y0, w, h, width, height = win
+    k_half = stats.nh.shape[1]
+    m = pts.shape[0]
+    octave = np.zeros(m, np.int64)
+    top = -1
+    for i in range(m):
+        o = 0
+        v = seq[i]
+        while v > 0:
+            o += 1
+            v >>= 1
+        octave[i] = o
+        top = max(top, o)
+    mark = np.full(stats.n.shape[0], -1, np.int64)
+    touched = np.empty(m, np.int64)
+    for j in range(top + 1):
+        nt = 0
+        for i in range(m):
+            if octave[i] != j:
+                continue
+            col = min(max(int(pts[i, 0] * width), x0), x0 + w - 1) - x0
+            row = min(max(int(pts[i, 1] * height), y0), y0 + h - 1) - y0
+            k = row * w + col
+            stats.n[k] += 1
+            for c in range(3):
+                stats.s[k, c] += rgb[i, c]
+            for b in range(k_half):
+                if (seq[i] >> b) & 1:
+                    stats.nh[k, b] += 1
+                    for c in range(3):
+                        stats.sh[k, b, c] += rgb[i, c]
+            if mark[k] != j:
+                mark[k] = j
+                touched[nt] = k
+                nt += 1
+        for t in range(nt):
+            k = touched[t]
+            n = stats.n[k]
+            if n < 2 or (n & (n - 1)) != 0:
+                continue
+            lv = 0
+            while (1 << (lv + 1)) <= n:
+                lv += 1
+            b = min(max(lv - 1, 0), k_half - 1)
+            nb = stats.nh[k, b]
+            e = 0.0
+            if nb > 0 and nb < n:
+                for c in range(3):
+                    mean = stats.s[k, c] / n
+                    d = mean - stats.sh[k, b, c] / nb
+                    d2 = d * d
+                    if relmse:
+                        d2 = d2 / (mean * mean + eps)
+                    e += d2
+            acc[k] += e * 2.0 ** (history_rate * np.float64(lv))
+            cnt[k] += 1
+
+
+@njit(cache=True)
 def pixel_errors(stats, eps, out):
     """Each pixel's relMSE-weighted squared difference of its mean to its half buffers,
     averaged over the valid ones (Cycles' estimate of the variance of a pixel's mean, as

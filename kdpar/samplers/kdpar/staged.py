@@ -33,6 +33,7 @@ from kdpar.metrics import RELMSE_EPS
 from kdpar.oracle import Oracle
 from kdpar.samplers.allocation import doubling_cap, proportional_counts
 from kdpar.samplers.base import Task
+from kdpar.samplers.doublings import doubling_counts, fitting_doublings, partial_counts
 from kdpar.samplers.kdpar import _staged as S
 from kdpar.samplers.kdpar.base_layer import ids_in_pixels, points_of
 from kdpar.samplers.kdpar.budgets import largest_remainder
@@ -205,34 +206,22 @@ def _net_params():
 
 
 def _add_in_octaves(stats: PixelStats, pts: np.ndarray, rgb: np.ndarray, seq: np.ndarray,
-                    win: tuple, window: tuple, w: int, h: int, hist, pa) -> None:
-    """``counts: power_of_two``: add samples to the pixel stats octave by octave of their
-    sequence index (0, 1, 2-3, 4-7, ...), recording each pixel's net-half error at every
-    power of two it passes (``pixel_adaptive.NetHistory``): the same sums as one
-    :func:`._staged.add_pixel_stats`, in another order."""
-    seq = np.asarray(seq, np.int64)
-    octave = np.zeros(len(seq), np.int64)
-    pos = seq > 0
-    octave[pos] = np.floor(np.log2(seq[pos].astype(np.float64))).astype(np.int64) + 1
-    for j in range(int(octave.max()) + 1 if len(seq) else 0):
-        m = octave == j
-        if not m.any():
-            continue
-        S.add_pixel_stats(stats, pts[m], rgb[m], seq[m], win)
-        touched = np.zeros(len(stats.n), bool)
-        touched[window_pixels(pts[m], w, h, window)] = True
-        hist.record(_StatsView(stats), pa, touched)
+                    win: tuple, hist, pa) -> None:
+    """``counts: power_of_two``: add samples to the pixel stats octave by octave, each
+    pixel's net-half error recorded at every power of two it passes (the same sums as one
+    :func:`._staged.add_pixel_stats`, in another order; :func:`._staged.add_in_octaves`)."""
+    S.add_in_octaves(stats, pts, rgb, np.asarray(seq, np.int64), win,
+                     pa.weighting == "relmse", RELMSE_EPS, float(pa.history_rate),
+                     hist.acc, hist.cnt)
 
 
 def _pow2_stage_counts(prio: np.ndarray, n: np.ndarray, left: int, s: int, stages: int,
                        b: int, cap: int) -> tuple[np.ndarray, int]:
     """``counts: power_of_two``: a stage's darts per pixel, doublings (``pixel_adaptive``'s
-    :func:`~kdpar.samplers.pixel_adaptive.doubling_counts`) for an equal share of what is
+    :func:`~kdpar.samplers.doublings.doubling_counts`) for an equal share of what is
     left over the stages left; the last stage spends all of it: doublings in order, then
     those that fit, then pixels without an error, then partial doublings. Returns
     (darts, of which partial)."""
-    from kdpar.samplers.pixel_adaptive import doubling_counts, fitting_doublings, partial_counts
-
     last = s == stages - 1
     share = left if last else -(-left // (stages - s))
     share = min(left, -(-share // max(b, 1)) * max(b, 1))
@@ -321,7 +310,7 @@ def refine_staged(config: Config, task: Task, oracle: Oracle) -> Staged:
         b0 = max(int(data["base"]), 1)
         cap_total = doubling_cap(cap_total, b0, config.samples.spp)
         _add_in_octaves(stats, tree.a.pts[:n_base], tree.a.rgb[:n_base],
-                        tree.a.seq[:n_base], win, window, w, h, hist, pa)
+                        tree.a.seq[:n_base], win, hist, pa)
         left = int(data["budget"])
         partial_total = 0
     else:
@@ -405,8 +394,7 @@ def refine_staged(config: Config, task: Task, oracle: Oracle) -> Staged:
             idx = tree.add_samples(pts[k:k + BATCH], REAL, rgb, aux, hint=leaf[k:k + BATCH])
             tree.a.seq[idx] = pseq[k:k + BATCH]
             if pow2:
-                _add_in_octaves(stats, pts[k:k + BATCH], rgb, pseq[k:k + BATCH], win,
-                                window, w, h, hist, pa)
+                _add_in_octaves(stats, pts[k:k + BATCH], rgb, pseq[k:k + BATCH], win, hist, pa)
             else:
                 S.add_pixel_stats(stats, pts[k:k + BATCH], rgb, pseq[k:k + BATCH], win)
         evaluations += budget
