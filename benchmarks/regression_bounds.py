@@ -85,7 +85,9 @@ def reversed_budgets(original):
 
 
 def uniform_funding(original):
-    """The stages share their budget evenly over the pixels (the error is ignored)."""
+    """The stages share their budget evenly over the pixels (the error is ignored): the
+    first argument of ``proportional_counts`` (counts: any) or of ``_pow2_stage_counts``
+    (power_of_two) is the pixels' funding or priority."""
     def f(fund, *args, **kw):
         return original(np.ones_like(np.asarray(fund, np.float64)), *args, **kw)
     return f
@@ -106,8 +108,10 @@ def kdpar_breakages(cfg, ref, metric) -> dict[str, float]:
 
     return {"wrong budgets": patched(base_pass, "subspace_budgets", reversed_budgets, cfg,
                                      ref, metric),
-            "uniform funding": patched(staged, "proportional_counts", uniform_funding, cfg,
-                                       ref, metric),
+            "uniform funding": patched(staged, "proportional_counts"
+                                       if cfg.sampler.counts == "any" else
+                                       "_pow2_stage_counts", uniform_funding, cfg, ref,
+                                       metric),
             "leaking recon": patched(staged, "window_pixels", leaking_pixels, cfg, ref,
                                      metric)}
 

@@ -11,5 +11,5 @@ regression:
   reference: refs/scenes/billiards_64.exr
   overrides: {image.width: 64, image.height: 64, samples.spp: 64, executor.type: serial}
   metric: relmse
-  max: 5.4e-05   # 1.5 x kdpar's worst of 16 seeds (docs/regression_bounds.md)
+  max: 5.2e-05   # 1.5 x kdpar's worst of 16 seeds (docs/regression_bounds.md)
   reference_spp: 1024

@@ -11,5 +11,5 @@ regression:
   reference: refs/scenes/dragon_dof_96.exr
   overrides: {image.width: 96, image.height: 96, samples.spp: 32, executor.type: serial}
   metric: relmse
-  max: 0.0013   # 1.5 x kdpar's worst of 16 seeds (docs/regression_bounds.md)
+  max: 0.0012   # 1.5 x kdpar's worst of 16 seeds (docs/regression_bounds.md)
   reference_spp: 1024

@@ -11,5 +11,5 @@ regression:
   reference: refs/scenes/held_out_gallery_64.exr
   overrides: {image.width: 64, image.height: 64, samples.spp: 32, executor.type: serial}
   metric: relmse
-  max: 0.0008   # 1.5 x kdpar's worst of 16 seeds (docs/regression_bounds.md)
+  max: 0.00064   # 1.5 x kdpar's worst of 16 seeds (docs/regression_bounds.md)
   reference_spp: 1024

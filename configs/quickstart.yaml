@@ -12,5 +12,5 @@ regression:
   reference: refs/scenes/quickstart_64.exr
   overrides: {image.width: 64, image.height: 64, samples.spp: 64, executor.type: serial}
   metric: relmse
-  max: 5.9e-05   # 1.5 x kdpar's worst of 16 seeds (docs/regression_bounds.md)
+  max: 2.3e-05   # 1.5 x kdpar's worst of 16 seeds (docs/regression_bounds.md)
   reference_spp: 1024

@@ -11,5 +11,5 @@ regression:
   reference: refs/scenes/three_balls_64.exr
   overrides: {image.width: 64, image.height: 64, samples.spp: 64, executor.type: serial}
   metric: relmse
-  max: 6.8e-05   # 1.5 x kdpar's worst of 16 seeds (docs/regression_bounds.md)
+  max: 3.5e-05   # 1.5 x kdpar's worst of 16 seeds (docs/regression_bounds.md)
   reference_spp: 1024

@@ -66,7 +66,7 @@ def test_collector_item_reports_metric_bound_and_images(tmp_path):
     assert "elsewhere" not in out and str(elsewhere) not in out
     # the moved edge: metric, value over its bound, where the images are
     moved = [ln for ln in out.splitlines() if ln.startswith("FAIL  ") and "moved" in ln]
-    assert len(moved) == 1 and "relmse" in moved[0] and "> max 1.1e-05" in moved[0]
+    assert len(moved) == 1 and "relmse" in moved[0] and "> max 1.4e-05" in moved[0]
     assert "the reference was made for another scene" in moved[0]
     # the failure section (with CI set, pytest repeats whole messages in the summary)
     report = out.split("short test summary")[0]

@@ -73,29 +73,53 @@ def test_lost_dimension_fails(tmp_path, monkeypatch, name):
     assert not res.passed and res.value > 2 * res.bound
 
 
-@pytest.mark.parametrize("name", ["functions/edge.yaml", "functions/moving_edge.yaml",
-                                  "functions/soft_shadow.yaml", "functions/gaussian.yaml"])
-def test_halved_stage_budget_fails_for_kdpar(tmp_path, monkeypatch, name):
-    # a budget bug in kdpar: the adaptive stages spend half of their share (the base layer
-    # is intact, so about 60-75 % of N_T is drawn)
+def _halve_the_stages(monkeypatch) -> None:
+    """A budget bug in kdpar: the adaptive stages get half of the subspace's budget (both
+    count modes take the stages' budgets from ``stage_budgets``)."""
     original = staged.stage_budgets
     monkeypatch.setattr(staged, "stage_budgets",
                         lambda total, stages: [b // 2 for b in original(total, stages)])
-    res = check(copy_config(name, tmp_path), tmp_path)
+
+
+def _ignore_the_error(monkeypatch, counts: str) -> None:
+    """The stages share their budget evenly over the pixels: adaptivity is lost."""
+    if counts == "any":
+        original = staged.proportional_counts
+        monkeypatch.setattr(staged, "proportional_counts",
+                            lambda fund, *a, **kw: original(np.ones(len(fund)), *a, **kw))
+    else:
+        original = staged._pow2_stage_counts
+        monkeypatch.setattr(staged, "_pow2_stage_counts",
+                            lambda prio, *a: original(np.ones(len(prio)), *a))
+
+
+@pytest.mark.parametrize("name,counts", [
+    *((n, "power_of_two") for n in ("functions/moving_edge.yaml", "functions/gaussian.yaml",
+                                    "functions/disc.yaml", "three_balls.yaml",
+                                    "quickstart.yaml")),
+    *((n, "any") for n in ("functions/moving_edge.yaml", "functions/soft_shadow.yaml",
+                           "functions/gaussian.yaml"))])
+def test_halved_stage_budget_fails_for_kdpar(tmp_path, monkeypatch, name, counts):
+    # the base layer is intact, so about 60-75 % of N_T is drawn; both count modes (the
+    # default's doublings and counts: any). Not caught with the default's doublings on
+    # edge, spike, defocused_edge and soft_shadow (0.5-1.16x the bound: their extra
+    # samples land where the error is already small; docs/regression.md)
+    _halve_the_stages(monkeypatch)
+    res = check(copy_config(name, tmp_path, sampler__counts=counts), tmp_path)
     assert not res.passed, res.line()
     assert res.value > 1.2 * res.bound
 
 
-@pytest.mark.parametrize("name", ["functions/edge.yaml", "functions/soft_shadow.yaml",
-                                  "functions/moving_edge.yaml"])
-def test_kdpar_ignoring_its_error_estimate_fails(tmp_path, monkeypatch, name):
-    # the stages share their budget evenly over the pixels: adaptivity is lost (on the
-    # tracer scenes at the check size this stays inside the bound: three_balls 4.8e-5
-    # against 6.8e-5, docs/regression_bounds.md)
-    original = staged.proportional_counts
-    monkeypatch.setattr(staged, "proportional_counts",
-                        lambda fund, *a, **kw: original(np.ones(len(fund)), *a, **kw))
-    res = check(copy_config(name, tmp_path), tmp_path)
+@pytest.mark.parametrize("name,counts", [
+    *((n, "power_of_two") for n in ("functions/edge.yaml", "functions/soft_shadow.yaml",
+                                    "functions/moving_edge.yaml", "three_balls.yaml")),
+    *((n, "any") for n in ("functions/edge.yaml", "functions/soft_shadow.yaml",
+                           "functions/moving_edge.yaml"))])
+def test_kdpar_ignoring_its_error_estimate_fails(tmp_path, monkeypatch, name, counts):
+    # with the default's doublings caught on every kdpar config (3-270x the bound,
+    # docs/regression.md); with counts: any not on the tracer scenes at the check size
+    _ignore_the_error(monkeypatch, counts)
+    res = check(copy_config(name, tmp_path, sampler__counts=counts), tmp_path)
     assert not res.passed and res.value > 1.2 * res.bound, res.line()
 
 

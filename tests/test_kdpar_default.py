@@ -64,9 +64,11 @@ def test_one_spp_and_a_whole_base_layer_are_sobol(root, name):
 
 @pytest.mark.parametrize("name,spp", [("edge", 4), ("spike", 16)])
 def test_one_subspace_in_2d_is_pixel_adaptive(root, name, spp):
-    # no non-image dimension to warp in and one subspace: the stages are pixel_adaptive's
-    # rounds (documented in docs/sampler.md; quality.md's 2-D rows at ratio 1.00)
-    c = cfg(root, f"{FUNCS}/{name}.yaml", *size(32, 24, spp), seed=3)
+    # with counts: any, no non-image dimension to warp in and one subspace: the stages are
+    # pixel_adaptive's rounds (docs/sampler.md). The default's doublings are not
+    # pixel_adaptive's counts: power_of_two rounds (kdpar's stages and dilation differ)
+    c = cfg(root, f"{FUNCS}/{name}.yaml", *size(32, 24, spp), ("sampler.counts", "any"),
+            seed=3)
     r = render(c)
     assert r.stats["sampler_stats"]["N_Delta"] == 1
     pa = render(c.replace(sampler=load_config(
@@ -191,3 +193,15 @@ def test_power_of_two_counts_option():
     sob = render(function_config("gaussian", 64, 64, 16, sampler="sobol"))
     assert res.stats["metrics"]["relmse"] < 0.5 * sob.stats["metrics"]["relmse"]
     assert res.stats["metrics"]["relmse"] < 2.0e-8
+
+
+def test_counts_stay_powers_of_two_but_the_partial_doublings(root):
+    # three subspaces whose eq. 9 budgets are not whole doublings: what no doubling can
+    # spend goes to partial doublings, counted in stats.json (n - 2^floor(log2 n) a pixel)
+    c = cfg(root, f"{FUNCS}/soft_shadow.yaml", *size(700, 24, 16), seed=1)
+    r = render(c)
+    st = r.stats["sampler_stats"]
+    n = r.aovs["spp"].astype(np.int64)
+    below = 2 ** np.floor(np.log2(np.maximum(n, 1))).astype(np.int64)
+    assert st["N_Delta"] >= 2 and n.sum() == 700 * 24 * 16
+    assert st["partial_samples"] == int((n - below).sum()) > 0

@@ -10,4 +10,4 @@ regression:
   reference: ../refs/functions/disc_64.exr
   overrides: {image.width: 64, image.height: 64, samples.spp: 16}
   metric: relmse
-  max: 4.2e-05   # 1.5 x kdpar's worst of 16 seeds (docs/regression_bounds.md)
+  max: 2.3e-05   # 1.5 x kdpar's worst of 16 seeds (docs/regression_bounds.md)

@@ -10,4 +10,4 @@ regression:
   reference: ../refs/functions/edge_64.exr
   overrides: {image.width: 64, image.height: 64, samples.spp: 16}
   metric: relmse
-  max: 1.1e-05   # 1.5 x kdpar's worst of 16 seeds (docs/regression_bounds.md)
+  max: 1.4e-05   # 1.5 x kdpar's worst of 16 seeds (docs/regression_bounds.md)

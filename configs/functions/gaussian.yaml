@@ -14,4 +14,4 @@ regression:
   reference: ../refs/functions/gaussian_64.exr
   overrides: {image.width: 64, image.height: 64, samples.spp: 16}
   metric: relmse
-  max: 7.3e-07   # 1.5 x kdpar's worst of 16 seeds (docs/regression_bounds.md)
+  max: 2.1e-08   # 1.5 x kdpar's worst of 16 seeds (docs/regression_bounds.md)

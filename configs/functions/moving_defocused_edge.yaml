@@ -10,4 +10,4 @@ regression:
   reference: ../refs/functions/moving_defocused_edge_64.exr
   overrides: {image.width: 64, image.height: 64, samples.spp: 16}
   metric: relmse
-  max: 0.0027   # 1.5 x kdpar's worst of 16 seeds (docs/regression_bounds.md)
+  max: 0.0025   # 1.5 x kdpar's worst of 16 seeds (docs/regression_bounds.md)

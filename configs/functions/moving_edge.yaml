@@ -10,4 +10,4 @@ regression:
   reference: ../refs/functions/moving_edge_64.exr
   overrides: {image.width: 64, image.height: 64, samples.spp: 16}
   metric: relmse
-  max: 0.00062   # 1.5 x kdpar's worst of 16 seeds (docs/regression_bounds.md)
+  max: 0.00044   # 1.5 x kdpar's worst of 16 seeds (docs/regression_bounds.md)

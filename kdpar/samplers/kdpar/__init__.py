@@ -5,64 +5,66 @@ Two presets (:mod:`.params`): ``default`` (the best measured, docs/quality.md) a
 path (:mod:`.base_pass`, :mod:`.staged`), **P** = by the paper's (:mod:`.refine`,
 :mod:`.reconstruct`), **both**. A value given explicitly overrides the preset's.
 
-========================  ==========  ==========  =====  ========================================
-parameter                 default     paper       path   meaning
-========================  ==========  ==========  =====  ========================================
-``omega``, ``M_c``        1.0, 2^20               both   eq. 1: N_Delta = omega N_T D / M_c + 1
-``initial_fraction_min``  0.01                    both   N_I clamped to [min, max] x N_T, with at
-``initial_fraction_max``  0.05                           least 8 samples per subspace
-``prepare_capacity``      512                     both   U_Omega of the prepare (global) tree
-``alpha_blend_prepare``   true                    both   eq. 6 blend in the prepare tree too
-``budgets``               base_pass   prepare     both   eq. 9's errors: every pixel's base layer
-                                                         (a parallel prelude) or the prepare tree
-``budget_power``          0.5                     D      eps_i = sum over pixels of funding^power
-``budget_volume_share``   0.3         0.0         both   beta: (1 - beta) eq. 9 + beta volume
-``base_fraction``         0.25        0.0         D      share of spp every pixel gets up front as
-                                                         its first Owen-scrambled Sobol points
-``base_min``              2                       D      base points per pixel at least
-``dart_mode``             sobol       poisson     both   sobol: warped per-pixel Sobol darts in
-                                                         stages; poisson: §5's darts;
-                                                         best_candidate: §5's loop, the
-                                                         farthest of dart_tries candidates
-``stages``                8                       D      rounds of sobol darts
-``refine_capacity``       32          8           both   U_Omega of the sub kd-trees
-``split_rule``            variation   longest     both   split across the largest variation or
-                                                         along the longest dimension (metric)
-``warp``                  0.25                    D      share of a pixel's darts warped to its
-                                                         high-variance leaves at 4 spp (x 4/spp)
-``variance_prior``        4.0                     D      a leaf's variance shrunk to its parent's
-``max_factor``            16.0                    D      a pixel gets at most this x spp samples
-``counts``                any                     D      power_of_two: every pixel's count a power
-                                                         of two of its sequence (prototype,
-                                                         docs/power_of_two.md)
-``nonimage_extent``       4.0                     both   pixel units a non-image dimension spans
-``rho``                   0.5                     P      eq. 4 rho (and eq. 4's border width)
-``dart_tries``            8                       P      Poisson candidates, then the best one
-                                                         (best_candidate: its candidates)
-``batch_size``            64                      P      B: Poisson darts per oracle call
-``eps0``                  0.02                    both   eq. 5 guard |f - f~| / (f~ + eps0)
-``alpha_blend``           true                    both   eq. 6 blend with the parent's ideal
-``alpha_mode``            linear                  both   Gaussian of the volume or of its log
-``feature_size``, delta   1.0, 1.0                both   eq. 6, in mean refine-leaf volumes
-``f_dep`` / ``f_mot``     true                    both   eq. 7 / 8 from the oracle's depth /
-``f_strength``            1.0                            velocity: F = (1 + l F_dep)(1 + l F_mot)
-``coc_min``               0.25                    both   eq. 7 CoC clamp in pixels
-``anisotropic``           true                    P      §5.3 anisotropic darts
-``anisotropy``            0.5                     P      stretch = min(1 + anisotropy |a|,
-``max_stretch``           4.0                            max_stretch)
-``border_extension``      true                    P      §5.4 border bands with fake samples
-``reconstruction``        balance     paper       both   balance: each pixel from its own samples
-                                                         (balance heuristic); paper: eq. 10
-``noise_removal``         false       true        both   §6.1 kNN outlier removal
-``outlier_k``             8                       both   group size (leader + k neighbours)
-``outlier_tau``           3.0                     both   difference > tau x group variance and
-``outlier_floor``         20.0                           > floor x (neighbours' mean + eps0)
-``final_split_extent``    1.0                     P      nonimage_extent of the final split (§6)
-``sheared``               false                   P      §6.2 eq. 10 along motion / the CoC
-``shear_steps``           16                      P      time slices of a sheared leaf at most
-``shear_lens``            true                    P      with ``sheared``: the lens part too
-``lens_shear_steps``      4                       P      lens cells per axis at most
-========================  ==========  ==========  =====  ========================================
+========================  ============  ==========  =====  ========================================
+parameter                 default       paper       path   meaning
+========================  ============  ==========  =====  ========================================
+``omega``, ``M_c``        1.0, 2^20                 both   eq. 1: N_Delta = omega N_T D / M_c + 1
+``initial_fraction_min``  0.01                      both   N_I clamped to [min, max] x N_T, with at
+``initial_fraction_max``  0.05                             least 8 samples per subspace
+``prepare_capacity``      512                       both   U_Omega of the prepare (global) tree
+``alpha_blend_prepare``   true                      both   eq. 6 blend in the prepare tree too
+``budgets``               base_pass     prepare     both   eq. 9's errors: every pixel's base layer
+                                                           (a parallel prelude) or the prepare tree
+``budget_power``          0.5                       D      eps_i = sum over pixels of funding^power
+``budget_volume_share``   0.3           0.0         both   beta: (1 - beta) eq. 9 + beta volume
+``base_fraction``         0.25          0.0         D      share of spp every pixel gets up front as
+                                                           its first Owen-scrambled Sobol points
+``base_min``              2                         D      base points per pixel at least
+``dart_mode``             sobol         poisson     both   sobol: warped per-pixel Sobol darts in
+                                                           stages; poisson: §5's darts;
+                                                           best_candidate: §5's loop, the
+                                                           farthest of dart_tries candidates
+``stages``                8                         D      rounds of sobol darts
+``refine_capacity``       32            8           both   U_Omega of the sub kd-trees
+``split_rule``            variation     longest     both   split across the largest variation or
+                                                           along the longest dimension (metric)
+``warp``                  0.25                      D      share of a pixel's darts warped to its
+                                                           high-variance leaves at 4 spp (x 4/spp)
+``variance_prior``        4.0                       D      a leaf's variance shrunk to its parent's
+``max_factor``            16.0                      D      a pixel gets at most this x spp samples
+``counts``                power_of_two  any         D      power_of_two: every pixel's count a power
+                                                           of two of its sequence, doubled by its
+                                                           net-half error (docs/power_of_two.md);
+                                                           any: in proportion to the half-buffer
+                                                           error
+``nonimage_extent``       4.0                       both   pixel units a non-image dimension spans
+``rho``                   0.5                       P      eq. 4 rho (and eq. 4's border width)
+``dart_tries``            8                         P      Poisson candidates, then the best one
+                                                           (best_candidate: its candidates)
+``batch_size``            64                        P      B: Poisson darts per oracle call
+``eps0``                  0.02                      both   eq. 5 guard |f - f~| / (f~ + eps0)
+``alpha_blend``           true                      both   eq. 6 blend with the parent's ideal
+``alpha_mode``            linear                    both   Gaussian of the volume or of its log
+``feature_size``, delta   1.0, 1.0                  both   eq. 6, in mean refine-leaf volumes
+``f_dep`` / ``f_mot``     true                      both   eq. 7 / 8 from the oracle's depth /
+``f_strength``            1.0                              velocity: F = (1 + l F_dep)(1 + l F_mot)
+``coc_min``               0.25                      both   eq. 7 CoC clamp in pixels
+``anisotropic``           true                      P      §5.3 anisotropic darts
+``anisotropy``            0.5                       P      stretch = min(1 + anisotropy |a|,
+``max_stretch``           4.0                              max_stretch)
+``border_extension``      true                      P      §5.4 border bands with fake samples
+``reconstruction``        balance       paper       both   balance: each pixel from its own samples
+                                                           (balance heuristic); paper: eq. 10
+``noise_removal``         false         true        both   §6.1 kNN outlier removal
+``outlier_k``             8                         both   group size (leader + k neighbours)
+``outlier_tau``           3.0                       both   difference > tau x group variance and
+``outlier_floor``         20.0                             > floor x (neighbours' mean + eps0)
+``final_split_extent``    1.0                       P      nonimage_extent of the final split (§6)
+``sheared``               false                     P      §6.2 eq. 10 along motion / the CoC
+``shear_steps``           16                        P      time slices of a sheared leaf at most
+``shear_lens``            true                      P      with ``sheared``: the lens part too
+``lens_shear_steps``      4                         P      lens cells per axis at most
+========================  ============  ==========  =====  ========================================
 
 In the default path eq. 5-8 (with F_dep / F_mot) give each leaf its error for the
 ``error`` AOV only: the darts inside a pixel follow the leaves' luminance spread (Neyman),
@@ -199,7 +201,8 @@ class KdparSampler:
             real = int(len(task.data.get("points", ())) + (len(base) if base is not None else 0)
                        + st_ref.evaluations)
             stats = {**st, "fake_samples": 0, "rejected_candidates": 0, "fallback_darts": 0,
-                     "darts": 0, "tree_bytes": st_ref.tree.nbytes(),
+                     "darts": 0, "partial_samples": st_ref.partial,
+                     "tree_bytes": st_ref.tree.nbytes(),
                      "refine_s": t1 - t0, "reconstruct_s": t2 - t1, "real_samples": real}
             return TaskResult(id=task.id, window=window, channels=channels, samples=real,
                               evaluations=st_ref.evaluations, seconds=t2 - t0, stats=stats,
@@ -246,6 +249,8 @@ class KdparSampler:
             "tree_bytes_max": max((int(r.stats.get("tree_bytes", 0)) for r in results),
                                   default=0),
             "outliers_removed": total("outliers_removed"),
+            # counts: power_of_two: samples outside whole doublings (not a 2^m prefix)
+            "partial_samples": total("partial_samples"),
             "leaves": total("leaves"),
             "max_depth": max((r.stats.get("max_depth", 0) for r in results), default=0),
             "real_samples": total("real_samples"),

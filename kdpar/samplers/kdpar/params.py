@@ -17,15 +17,16 @@ from kdpar.config import Config, PluginParams
 from kdpar.samplers.kdpar.layout import KernelParams, bytes_per_node, bytes_per_sample
 
 PRESETS: dict[str, dict[str, Any]] = {
-    # the best measured: a stratified base layer, stratified darts in stages, budgets after
-    # the base pass, the balance-heuristic reconstruction inside each pixel
+    # the best measured: a stratified base layer, stratified darts in stages (every pixel's
+    # count a power of two), budgets after the base pass, the balance-heuristic
+    # reconstruction inside each pixel
     "default": {},
     # sections 4-6 as published: Poisson darts with rejection into the worst leaves, eq. 6
     # everywhere, eq. 9 from the prepare tree, extended borders, eq. 10 as written
     "paper": {
         "base_fraction": 0.0, "budgets": "prepare", "budget_volume_share": 0.0,
         "dart_mode": "poisson", "refine_capacity": 8, "split_rule": "longest",
-        "reconstruction": "paper", "noise_removal": True,
+        "reconstruction": "paper", "noise_removal": True, "counts": "any",
     },
 }
 
@@ -76,8 +77,9 @@ class KdparParams(PluginParams):
     max_factor: float = Field(default=16.0, ge=1.0,
                               description="a pixel gets at most this x spp samples")
     counts: Literal["any", "power_of_two"] = Field(
-        default="any", description="power_of_two: a pixel's count stays a power of two of "
-        "its sequence (stages of doublings, pixel_adaptive's option; prototype)")
+        default="power_of_two", description="power_of_two: a pixel's count stays a power "
+        "of two of its sequence (stages of doublings, net-half errors); any: counts in "
+        "proportion to the half-buffer error")
     rho: float = Field(default=0.5, gt=0.0, le=1.0, description="eq. 4 rho")
     nonimage_extent: float = Field(default=4.0, gt=0.0,
                                    description="pixel units a non-image dimension spans")

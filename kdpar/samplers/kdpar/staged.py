@@ -58,6 +58,7 @@ class Staged:
     evaluations: int
     seconds: float
     sanitized: dict[str, int] = field(default_factory=dict)
+    partial: int = 0                     # counts: power_of_two: samples of partial doublings
 
 
 def _pixel_span(lo: float, hi: float, n: int) -> tuple[int, int]:
@@ -302,6 +303,7 @@ def refine_staged(config: Config, task: Task, oracle: Oracle) -> Staged:
                        np.zeros((npx, k_half), np.int64),
                        np.zeros((npx, k_half, 3)))
     n_base = tree.n_samples
+    partial_total = 0
     if pow2:
         from kdpar.samplers.pixel_adaptive import NetHistory
 
@@ -311,8 +313,7 @@ def refine_staged(config: Config, task: Task, oracle: Oracle) -> Staged:
         cap_total = doubling_cap(cap_total, b0, config.samples.spp)
         _add_in_octaves(stats, tree.a.pts[:n_base], tree.a.rgb[:n_base],
                         tree.a.seq[:n_base], win, hist, pa)
-        left = int(data["budget"])
-        partial_total = 0
+        left = sum(stage_budgets(int(data["budget"]), p.stages))   # = the budget
     else:
         S.add_pixel_stats(stats, tree.a.pts[:n_base], tree.a.rgb[:n_base],
                           tree.a.seq[:n_base], win)
@@ -399,7 +400,8 @@ def refine_staged(config: Config, task: Task, oracle: Oracle) -> Staged:
                 S.add_pixel_stats(stats, pts[k:k + BATCH], rgb, pseq[k:k + BATCH], win)
         evaluations += budget
     tree.refresh(push=False)            # eq. 5 of the final leaves, for the error AOV
-    return Staged(tree, window, ratio, uniform, evaluations, time.perf_counter() - t0, counts)
+    return Staged(tree, window, ratio, uniform, evaluations, time.perf_counter() - t0, counts,
+                  partial_total)
 
 
 def window_pixels(pts: np.ndarray, w: int, h: int, window: tuple[int, int, int, int]
