@@ -7,7 +7,8 @@ net) may double to 2n, 4n, ... while it stays under the cap. Its j-th doubling i
 more with ``per_sample``; the round takes the candidates by decreasing prediction, ties by
 pixel, then j. The order is built without sorting every candidate: the pixels are sorted
 once by priority, candidate j of every pixel keeps that order (the prediction is the
-priority times one factor per j, and rounding is monotone), and the runs are merged.
+priority times one factor per j, and rounding is monotone), and the runs are merged as
+the round reads them.
 """
 
 from __future__ import annotations
@@ -84,66 +85,86 @@ def descending_order(x):
 
 
 @njit(cache=True)
-def _candidate_runs(prio, levels, step):
-    """Run j: the pixels with more than j doublings, by decreasing prediction prio 2^..j
-    (``step`` ** j), ties by pixel. Returns (pixels, predictions, run starts)."""
-    lmax = 0
-    for i in range(levels.shape[0]):
-        lmax = max(lmax, levels[i])
-    start = np.zeros(lmax + 1, np.int64)
-    for i in range(levels.shape[0]):
-        for j in range(levels[i]):
-            start[j + 1] += 1
-    for j in range(lmax):
-        start[j + 1] += start[j]
-    factor = np.empty(lmax)
-    for j in range(lmax):
-        factor[j] = step ** np.float64(j)
-    pix = np.empty(start[lmax], np.int64)
-    key = np.empty(start[lmax])
-    fill = start[:lmax].copy()
-    for i in descending_order(prio):
-        for j in range(levels[i]):
-            pix[fill[j]] = i
-            key[fill[j]] = prio[i] * factor[j]
-            fill[j] += 1
-    for j in range(1, lmax):      # ties the rounding of the factor makes: by pixel again
-        a = start[j]
-        while a < start[j + 1]:
-            e = a + 1
-            while e < start[j + 1] and key[e] == key[a]:
-                e += 1
-            if e - a > 1:
-                pix[a:e] = np.sort(pix[a:e])
-            a = e
-    return pix, key, start
+def _next_group(j, prio, levels, ords, factor, pos, grp, gsize, gi, head_key):
+    """Run j (the pixels with more than j doublings, in the priorities' order ``ords``, at
+    prediction prio x ``factor[j]``): load its next group of equal predictions from
+    ``pos[j]`` on into ``grp[j]``, by pixel (rounding can make two priorities' predictions
+    equal); ``gsize[j]`` 0 when the run is spent."""
+    p = pos[j]
+    m = ords.shape[0]
+    while p < m and levels[ords[p]] <= j:
+        p += 1
+    gsize[j] = 0
+    gi[j] = 0
+    if p == m:
+        pos[j] = p
+        return
+    k0 = prio[ords[p]] * factor[j]
+    head_key[j] = k0
+    while p < m:
+        i = ords[p]
+        if levels[i] > j:
+            if prio[i] * factor[j] != k0:
+                break
+            g = gsize[j]            # insertion by pixel (a group is almost always one)
+            while g > 0 and grp[j, g - 1] > i:
+                grp[j, g] = grp[j, g - 1]
+                g -= 1
+            grp[j, g] = i
+            gsize[j] += 1
+        p += 1
+    pos[j] = p
 
 
 @njit(cache=True)
 def _take_doublings(prio, n, cap, positive, step, share, skip, extra):
-    """Merge the runs of :func:`_candidate_runs` and take the doublings in order while
-    they fit (see :func:`doubling_counts`); ``extra`` receives n (2^j - 1) per pixel."""
+    """Take the candidate doublings in order while they fit (see :func:`doubling_counts`):
+    one run per j, merged lazily, so that a round that stops early reads only the head of
+    each run; ``extra`` receives n (2^j - 1) per pixel."""
     if share <= 0:
         return
-    pix, key, start = _candidate_runs(prio, _levels(prio, n, cap, positive), step)
-    runs = start.shape[0] - 1
-    head = start[:runs].copy()
+    levels = _levels(prio, n, cap, positive)
+    lmax = 0
+    m = 0
+    for i in range(levels.shape[0]):
+        lmax = max(lmax, levels[i])
+        m += levels[i] > 0
+    if lmax == 0:
+        return
+    ords = np.empty(m, np.int64)
+    k = 0
+    for i in descending_order(prio):
+        if levels[i] > 0:
+            ords[k] = i
+            k += 1
+    factor = np.empty(lmax)
+    for j in range(lmax):
+        factor[j] = step ** np.float64(j)
+    pos = np.zeros(lmax, np.int64)
+    grp = np.empty((lmax, m), np.int64)
+    gsize = np.zeros(lmax, np.int64)
+    gi = np.zeros(lmax, np.int64)
+    head_key = np.zeros(lmax)
+    for j in range(lmax):
+        _next_group(j, prio, levels, ords, factor, pos, grp, gsize, gi, head_key)
     done = np.zeros(n.shape[0], np.int64)
     left = share
     while True:
         best = -1
-        for j in range(runs):
-            if head[j] < start[j + 1]:
+        for j in range(lmax):
+            if gsize[j] > 0:
                 if best < 0:
                     best = j
                 else:
-                    kb, kj = key[head[best]], key[head[j]]
-                    if kj > kb or (kj == kb and pix[head[j]] < pix[head[best]]):
+                    kb, kj = head_key[best], head_key[j]
+                    if kj > kb or (kj == kb and grp[j, gi[j]] < grp[best, gi[best]]):
                         best = j
         if best < 0:
             return
-        i = pix[head[best]]
-        head[best] += 1
+        i = grp[best, gi[best]]
+        gi[best] += 1
+        if gi[best] == gsize[best]:
+            _next_group(best, prio, levels, ords, factor, pos, grp, gsize, gi, head_key)
         if done[i] != best:
             continue                  # an earlier doubling of this pixel was passed over
         c = n[i] << best
