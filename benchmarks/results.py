@@ -327,8 +327,9 @@ def equal_time(args) -> list[str]:
     return equal_time_at(args, 20, 32 if args.quick else 128, "Target <= 0.5.")
 
 
-# kdpar with the power-of-two counts (docs/power_of_two.md), beside the default
-POW2 = ("kdpar counts=power_of_two", ["sampler.type=kdpar", "sampler.counts=power_of_two"])
+# kdpar with the former default's counts (in proportion to the half-buffer error), beside
+# the default's power-of-two counts (docs/power_of_two.md)
+ANY = ("kdpar counts=any", ["sampler.type=kdpar", "sampler.counts=any"])
 
 
 def equal_time_tracer(args) -> list[str]:
@@ -337,7 +338,7 @@ def equal_time_tracer(args) -> list[str]:
     # Sobol's ladder goes on to 128 spp: with the tracer alone kdpar's renders take longer
     # than Sobol's at 32 spp, and a comparison needs Sobol's curve at those times too
     return equal_time_at(args, 0, 32 if args.quick else 256, "Target <= 1.0 (issue 13).",
-                         [POW2], sobol_more=[] if args.quick else [64, 128])
+                         [ANY], sobol_more=[] if args.quick else [64, 128])
 
 
 def _at_time(curve: list, t: float) -> tuple[float | None, str]:

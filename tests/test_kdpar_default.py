@@ -126,8 +126,11 @@ def test_omega_changes_the_subspaces(root):
     assert n[0] == 1 and n[0] < n[1] < n[2]
 
 
-@pytest.mark.parametrize("name", ["edge", "moving_edge", "defocused_edge", "soft_shadow"])
+@pytest.mark.parametrize("name", ["edge", "moving_edge", "defocused_edge", "soft_shadow",
+                                  "gaussian"])
 def test_error_below_sobol_over_eight_seeds(root, name):
+    # gaussian: a smooth integrand, where counts that are not powers of two lost to Sobol
+    # (1.5x at 4 spp with counts: any; docs/power_of_two.md)
     def err(sampler, seed):
         c = load_config(root / FUNCS / f"{name}.yaml",
                         [("sampler.type", sampler), ("executor.type", "serial"),
