@@ -15,8 +15,9 @@ import threading
 from collections.abc import Iterator
 
 # imported once by the fork server: every worker forked from it starts with them
+# (scipy.ndimage: the tasks' dilation, imported lazily by the samplers)
 PRELOAD = ["kdpar.executors.process", "kdpar.worker", "kdpar.warm", "kdpar.samplers.kdpar",
-           "kdpar.samplers.sobol", "oracles.analytic", "oracles.functions"]
+           "kdpar.samplers.sobol", "oracles.analytic", "oracles.functions", "scipy.ndimage"]
 _ENVIRONMENT_LOCK = threading.Lock()     # around a child's start (child_environment)
 
 

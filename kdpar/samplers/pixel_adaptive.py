@@ -96,7 +96,6 @@ from typing import Literal
 import numpy as np
 from numba import njit
 from pydantic import Field
-from scipy.ndimage import maximum_filter
 
 from kdpar import sampleset, sanitize
 from kdpar.config import Config
@@ -335,6 +334,10 @@ def _funding_arrays(error: np.ndarray, n: np.ndarray, n0: int, width: int,
     unconverged = np.where(full > level, full, 0.0)[size // 2:size // 2 + h]
     if not p.dilation:
         return unconverged.ravel()
+    # imported here: scipy.ndimage costs about 0.18 s to import, and the halo-less calls of
+    # kdpar's main process take the kernel (_dilated_funding) instead
+    from scipy.ndimage import maximum_filter
+
     near = maximum_filter(np.where(full > level, full, 0.0), size=size, mode="constant",
                           cval=0.0)[size // 2:size // 2 + h]
     decay = (n0 / np.maximum(n, 1).astype(np.float64)) ** p.dilation_decay

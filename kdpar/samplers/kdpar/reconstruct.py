@@ -27,7 +27,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from kdpar.config import Config
 from kdpar.lens import concentric_disk_array
@@ -51,6 +50,10 @@ def find_outliers(pts_metric: np.ndarray, lum: np.ndarray, k: int, tau: float, f
     cand = np.nonzero(lum > floor * eps0 * (k + 1) / k)[0]
     if len(cand) == 0:
         return out, neighbours
+    # imported here: scipy.spatial costs 0.15-0.27 s to import, and noise removal is off
+    # in the default preset (a render that does not use it must not wait for it)
+    from scipy.spatial import cKDTree
+
     _, nb = cKDTree(pts_metric).query(pts_metric[cand], k=k + 1)
     group = lum[nb]                           # the leader is nb[:, 0] (itself)
     m = group.mean(axis=1)
