@@ -115,6 +115,9 @@ def render(config: str, out: str | None, sets: tuple[str, ...], seed: int | None
 
     _setup_logging(quiet)
     _start_pool_early(config, sets)
+    from kdpar.warm import init_numba_in_background
+
+    init_numba_in_background()          # overlaps loading the config
     if save_samples:
         sets = (*sets, "output.save_samples=true")
     cfg = _load(config, sets, seed)

@@ -10,6 +10,8 @@ computes afterwards changes.
 
 from __future__ import annotations
 
+import threading
+
 import numpy as np
 
 from kdpar.config import Config
@@ -57,3 +59,25 @@ def warm_sampler(config: Config, sampler, oracle: Oracle) -> None:
         plan = sampler.replan(tiny, stand_in, plan, done)
     for task in plan.tasks:
         sampler.run_task(tiny, task, stand_in)
+
+
+def init_numba_in_background() -> threading.Thread:
+    """Start numba's one-time set-up of its CPU target (the registries it loads at a
+    process's first jitted call: about 0.5 s, most of it imports and LLVM, part of it
+    outside the GIL) on a daemon thread, under numba's compiler lock, so that it overlaps
+    loading the config. The main process's first kernel (kdpar's prepare) then finds it
+    done, or waits on the lock for the rest of it. Nothing a render computes depends on
+    when it runs."""
+    def init() -> None:
+        try:
+            from numba.core.compiler_lock import global_compiler_lock
+            from numba.core.registry import cpu_target
+
+            with global_compiler_lock:
+                cpu_target.target_context.refresh()
+        except Exception:       # noqa: BLE001 - the first jitted call does it then
+            pass
+
+    thread = threading.Thread(target=init, name="kdpar-numba-init", daemon=True)
+    thread.start()
+    return thread
