@@ -341,23 +341,29 @@ def node_variance(t, prior, out):
             out[node] = var
 
 
+@njit(cache=True, inline="always")
+def _add_sample(stats, pts, rgb, seq, i, win):
+    """Add sample ``i`` to its window pixel's sums; returns the pixel."""
+    x0, y0, w, h, width, height = win
+    col = min(max(int(pts[i, 0] * width), x0), x0 + w - 1) - x0
+    row = min(max(int(pts[i, 1] * height), y0), y0 + h - 1) - y0
+    k = row * w + col
+    stats.n[k] += 1
+    for c in range(3):
+        stats.s[k, c] += rgb[i, c]
+    for b in range(stats.nh.shape[1]):
+        if (seq[i] >> b) & 1:
+            stats.nh[k, b] += 1
+            for c in range(3):
+                stats.sh[k, b, c] += rgb[i, c]
+    return k
+
+
 @njit(cache=True)
 def add_pixel_stats(stats, pts, rgb, seq, win):
     """Add samples (positions, RGB, sequence indices) to the window's pixel sums."""
-    x0, y0, w, h, width, height = win
-    k_half = stats.nh.shape[1]
     for i in range(pts.shape[0]):
-        col = min(max(int(pts[i, 0] * width), x0), x0 + w - 1) - x0
-        row = min(max(int(pts[i, 1] * height), y0), y0 + h - 1) - y0
-        k = row * w + col
-        stats.n[k] += 1
-        for c in range(3):
-            stats.s[k, c] += rgb[i, c]
-        for b in range(k_half):
-            if (seq[i] >> b) & 1:
-                stats.nh[k, b] += 1
-                for c in range(3):
-                    stats.sh[k, b, c] += rgb[i, c]
+        _add_sample(stats, pts, rgb, seq, i, win)
 
 
 @njit(cache=True)
@@ -368,7 +374,6 @@ def add_in_octaves(stats, pts, rgb, seq, win, relmse, eps, history_rate, acc, cn
     the relMSE-weighted squared difference of the mean to the mean of the samples of
     index bit m - 1 set, summed over RGB) into its history: acc += e 2^(history_rate m),
     cnt += 1 (``pixel_adaptive.NetHistory``)."""
-    x0, y0, w, h, width, height = win
     k_half = stats.nh.shape[1]
     m = pts.shape[0]
     octave = np.zeros(m, np.int64)
@@ -388,17 +393,7 @@ def add_in_octaves(stats, pts, rgb, seq, win, relmse, eps, history_rate, acc, cn
         for i in range(m):
             if octave[i] != j:
                 continue
-            col = min(max(int(pts[i, 0] * width), x0), x0 + w - 1) - x0
-            row = min(max(int(pts[i, 1] * height), y0), y0 + h - 1) - y0
-            k = row * w + col
-            stats.n[k] += 1
-            for c in range(3):
-                stats.s[k, c] += rgb[i, c]
-            for b in range(k_half):
-                if (seq[i] >> b) & 1:
-                    stats.nh[k, b] += 1
-                    for c in range(3):
-                        stats.sh[k, b, c] += rgb[i, c]
+            k = _add_sample(stats, pts, rgb, seq, i, win)
             if mark[k] != j:
                 mark[k] = j
                 touched[nt] = k
