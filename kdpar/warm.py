@@ -1,5 +1,6 @@
 """A worker's warm-up of its sampler: the numba kernels a task calls, loaded from numba's
-cache while the main process plans (issue 13: a worker's first task paid them).
+cache while the main process plans (issue 13: a worker's first task paid them); and, for
+the main process, numba's own one-time set-up on a thread (:func:`init_numba_in_background`).
 
 The sampler runs a tiny render (8 x 8 pixels) of the same config through its plan, its
 prelude and replan when it has them, and its tasks, against a stand-in oracle with the real
@@ -75,7 +76,7 @@ def init_numba_in_background() -> threading.Thread:
 
             with global_compiler_lock:
                 cpu_target.target_context.refresh()
-        except Exception:       # noqa: BLE001 - the first jitted call does it then
+        except Exception:       # the first jitted call does it then
             pass
 
     thread = threading.Thread(target=init, name="kdpar-numba-init", daemon=True)

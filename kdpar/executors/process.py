@@ -69,6 +69,8 @@ from kdpar.registry import Plugin
 from kdpar.samplers.base import Task, TaskResult
 
 JOIN_TIMEOUT_S = 5.0
+
+
 def largest_first(tasks: Sequence[Task]) -> list[Task]:
     """Tasks by decreasing sample count (ties by id): the longest-processing-time-first rule
     keeps the last worker from finishing long after the others. The order cannot change the

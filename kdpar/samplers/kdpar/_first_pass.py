@@ -82,7 +82,6 @@ def pixel_errors(first, rgb, seq, layer, splits, relmse, eps, err):
         err[p] = half_buffer_error_of(n, mean, nh, sh, splits, relmse, eps)
 
 
-
 def first_pass_errors(parts: list[tuple[int, np.ndarray, np.ndarray, np.ndarray]],
                       npix: int, splits: int, relmse: bool, eps: float
                       ) -> tuple[np.ndarray, np.ndarray]:
