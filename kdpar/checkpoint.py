@@ -11,6 +11,14 @@ Every file is written atomically (temporary file, then rename), the ``.npz`` bef
 commit record: a task counts as finished only when both files exist and agree. A render
 killed at any instant therefore leaves only whole tasks behind.
 
+Records are written by one background thread, in the order they were handed over: the
+render goes on while a record reaches the disk (a 2 MB write on ext4 stalled 5-60 ms in
+the seconds after the last render cleared its checkpoint; the prelude's records are
+written in the main process, on the render's critical path). :meth:`Checkpoint.flush`
+waits for them and raises the first write's error; the render flushes when it ends,
+Ctrl-C and errors included, so a record handed over is on disk before kdpar reports what
+the checkpoint keeps. A write that failed is raised by the next record handed over too.
+
 The folder is kdpar's only while it holds a kdpar ``manifest.json``: :meth:`Checkpoint.start`
 refuses a ``checkpoint/`` with other files (kdpar never deletes what it did not write), and
 :meth:`Checkpoint.clear` removes only the files named above (and kdpar's temporaries),
@@ -32,6 +40,7 @@ import hashlib
 import io
 import json
 import re
+from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -113,6 +122,8 @@ class Checkpoint:
     def __init__(self, folder: Path, config_hash: str):
         self.folder = Path(folder)
         self.config_hash = config_hash
+        self._writer: ThreadPoolExecutor | None = None   # started by the first record
+        self._pending: list[Future[None]] = []
 
     # -- opening -------------------------------------------------------------------------
     def _manifest(self) -> dict[str, Any] | None:
@@ -183,16 +194,48 @@ class Checkpoint:
 
     # -- records -------------------------------------------------------------------------
     def _write(self, stem: str, fields: dict[str, Any], extra: dict[str, Any]) -> None:
+        """Hand a record to the writer thread (encoded here: the bytes written are those
+        of ``fields`` now, whatever happens to its arrays later)."""
+        self._raise_failed()
         arrays: dict[str, np.ndarray] = {}
         meta = encode(fields, arrays)
         buf = io.BytesIO()
         np.savez(buf, **arrays)
-        blob = buf.getvalue()
+        if self._writer is None:
+            self._writer = ThreadPoolExecutor(1, thread_name_prefix="kdpar-checkpoint")
+        self._pending.append(self._writer.submit(self._commit, stem, buf.getvalue(),
+                                                 {**extra, "fields": meta}))
+
+    def _commit(self, stem: str, blob: bytes, extra: dict[str, Any]) -> None:
+        """Write a record: its ``.npz``, then the ``.json`` that commits it."""
         with atomic_path(self.folder / f"{stem}.npz", ".npz") as tmp:
             tmp.write_bytes(blob)
         record = {"config_hash": self.config_hash, "npz_sha256": hashlib.sha256(blob).hexdigest(),
-                  **extra, "fields": meta}
+                  **extra}
         write_text(self.folder / f"{stem}.json", json.dumps(record) + "\n")
+
+    def _raise_failed(self) -> None:
+        """Raise the error of the first record whose write failed, if one has."""
+        for f in self._pending:
+            if f.done() and f.exception() is not None:
+                self.flush()
+
+    def flush(self) -> None:
+        """Wait until every record handed over is written; raise the first failed write's
+        error (the records after it are still written)."""
+        pending, self._pending = self._pending, []
+        errors = [e for e in (f.exception() for f in pending) if e is not None]
+        if errors:
+            raise errors[0]
+
+    def close(self) -> None:
+        """:meth:`flush`, then stop the writer thread."""
+        try:
+            self.flush()
+        finally:
+            if self._writer is not None:
+                self._writer.shutdown()
+                self._writer = None
 
     def _read(self, stem: str) -> tuple[dict[str, Any], dict[str, Any]] | None:
         js, npz = self.folder / f"{stem}.json", self.folder / f"{stem}.npz"
@@ -214,6 +257,7 @@ class Checkpoint:
 
     def load_plan(self) -> tuple[Plan, float] | None:
         """The saved plan and the seconds it took, or None."""
+        self.flush()
         got = self._read("plan")
         if got is None:
             return None
@@ -231,6 +275,7 @@ class Checkpoint:
 
     def load_results(self, task_ids: set[int]) -> dict[int, TaskResult]:
         """The finished results among ``task_ids``, by id."""
+        self.flush()
         out: dict[int, TaskResult] = {}
         for js in sorted(self.folder.glob("task_*.json")):
             got = self._read(js.stem)

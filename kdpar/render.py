@@ -16,6 +16,7 @@ end of the write stage; ``stages_s`` holds each stage's own time.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import time
@@ -124,6 +125,20 @@ class RenderJob:
         ckpt = Checkpoint(checkpoint, self.config_hash) if checkpoint is not None else None
         if ckpt is not None:
             ckpt.start(resume)
+        try:
+            result = self._run(config, ckpt, resume, progress, reference, reference_name)
+        except BaseException:
+            if ckpt is not None:   # the records handed over reach the disk; the error wins
+                with contextlib.suppress(Exception):
+                    ckpt.close()
+            raise
+        if ckpt is not None:
+            ckpt.close()
+        return result
+
+    def _run(self, config: Config, ckpt: Checkpoint | None, resume: bool,
+             progress: ProgressFn | None, reference: np.ndarray | None,
+             reference_name: str | None) -> RenderResult:
         executor = start_executor(config, self.sampler.predict_tasks(config, self.dimensions))
         try:
             plan, plan_times = plan_stage(self, ckpt, resume, executor, progress)

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import signal
+import time
 
 import numpy as np
 import pytest
@@ -60,6 +61,37 @@ def test_resume_after_interrupt_is_bit_identical(tmp_path):
     assert stats["samples"] == 64 * 64 * 256
     assert_bit_identical(buf, ref_buf)
     assert_bit_identical(exr, ref_exr)
+
+
+def test_every_record_handed_over_is_on_disk_when_the_render_returns(tmp_path,
+                                                                    monkeypatch):
+    # the writer thread lags (each record 50 ms): the render still returns, and raises,
+    # only once the records it handed over are written
+    slow = Checkpoint._commit
+
+    def lagging(self, stem, blob, extra):
+        time.sleep(0.05)
+        slow(self, stem, blob, extra)
+
+    monkeypatch.setattr(Checkpoint, "_commit", lagging)
+    out, ck = tmp_path / "run", tmp_path / "run" / "checkpoint"
+    render_to(make_config(out), out, checkpoint=ck)
+    assert sorted(p.name for p in ck.glob("task_*.json")) == [
+        f"task_{i:06d}.json" for i in range(4)]
+    with pytest.raises(KeyboardInterrupt):
+        render_to(make_config(out), out, checkpoint=ck, progress=_interrupt_after(3))
+    assert len(list(ck.glob("task_*.json"))) == 3 and (ck / "plan.json").exists()
+
+
+def test_a_failed_checkpoint_write_fails_the_render(tmp_path, monkeypatch):
+    def full(self, stem, blob, extra):
+        if stem == "task_000001":
+            raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(Checkpoint, "_commit", full)
+    out = tmp_path / "run"
+    with pytest.raises(OSError, match="No space left"):
+        render_to(make_config(out), out, checkpoint=out / "checkpoint")
 
 
 def test_corrupt_record_is_rerun_not_trusted(tmp_path):
