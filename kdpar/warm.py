@@ -1,6 +1,8 @@
 """A worker's warm-up of its sampler: the numba kernels a task calls, loaded from numba's
 cache while the main process plans (issue 13: a worker's first task paid them); and, for
-the main process, numba's own one-time set-up on a thread (:func:`init_numba_in_background`).
+the main process, numba's own one-time set-up on a thread (:func:`init_numba_in_background`),
+and for the fork server the same set-up once, inherited by every worker it forks
+(:mod:`kdpar.executors.server_setup`).
 
 The sampler runs a tiny render (8 x 8 pixels) of the same config through its plan, its
 prelude and replan when it has them, and its tasks, against a stand-in oracle with the real
@@ -62,23 +64,25 @@ def warm_sampler(config: Config, sampler, oracle: Oracle) -> None:
         sampler.run_task(tiny, task, stand_in)
 
 
+def init_numba() -> None:
+    """numba's one-time set-up of its CPU target (the registries it loads at a process's
+    first jitted call: about 0.5 s in a fresh process, most of it imports and LLVM), under
+    numba's compiler lock. Failing quietly: the first jitted call does it then."""
+    try:
+        from numba.core.compiler_lock import global_compiler_lock
+        from numba.core.registry import cpu_target
+
+        with global_compiler_lock:
+            cpu_target.target_context.refresh()
+    except Exception:
+        pass
+
+
 def init_numba_in_background() -> threading.Thread:
-    """Start numba's one-time set-up of its CPU target (the registries it loads at a
-    process's first jitted call: about 0.5 s, most of it imports and LLVM, part of it
-    outside the GIL) on a daemon thread, under numba's compiler lock, so that it overlaps
-    loading the config. The main process's first kernel (kdpar's prepare) then finds it
-    done, or waits on the lock for the rest of it. Nothing a render computes depends on
-    when it runs."""
-    def init() -> None:
-        try:
-            from numba.core.compiler_lock import global_compiler_lock
-            from numba.core.registry import cpu_target
-
-            with global_compiler_lock:
-                cpu_target.target_context.refresh()
-        except Exception:       # the first jitted call does it then
-            pass
-
-    thread = threading.Thread(target=init, name="kdpar-numba-init", daemon=True)
+    """Start :func:`init_numba` on a daemon thread (part of it runs outside the GIL), so
+    that it overlaps loading the config. The main process's first kernel (kdpar's prepare)
+    then finds it done, or waits on the lock for the rest of it. Nothing a render computes
+    depends on when it runs."""
+    thread = threading.Thread(target=init_numba, name="kdpar-numba-init", daemon=True)
     thread.start()
     return thread
