@@ -52,7 +52,6 @@ from typing import Literal
 import numpy as np
 from numba import njit
 from pydantic import Field, model_validator
-from scipy.special import ndtr
 
 from kdpar.config import Config, OracleParams
 from kdpar.oracle import OracleResult
@@ -304,6 +303,10 @@ class FunctionOracle:
                  - disc_cdf(x1 - cx, y0 - cy, r) + disc_cdf(x0 - cx, y0 - cy, r))
             return np.clip(a / area, 0.0, 1.0)
         if p.name == "gaussian":
+            # imported here: scipy.special took 0.14 s of every render's start (this module
+            # is imported with the oracles), and only the exact Gaussian image needs it
+            from scipy.special import ndtr
+
             s = p.sigma
             gx = ndtr((x1 - p.center[0]) / s) - ndtr((x0 - p.center[0]) / s)
             gy = ndtr((y1 - p.center[1]) / s) - ndtr((y0 - p.center[1]) / s)

@@ -15,10 +15,10 @@ import threading
 from collections.abc import Iterator
 
 # imported once by the fork server, in this order: every worker forked from it starts with
-# them (scipy.ndimage: the tasks' dilation, imported lazily by the samplers; server_setup:
-# numba's set-up of its CPU target)
+# them (server_setup: numba's set-up of its CPU target). No scipy: the default samplers
+# and oracles do not import it (a sampler or oracle that does imports it in its worker)
 PRELOAD = ["kdpar.executors.process", "kdpar.worker", "kdpar.warm", "kdpar.samplers.kdpar",
-           "kdpar.samplers.sobol", "oracles.analytic", "oracles.functions", "scipy.ndimage",
+           "kdpar.samplers.sobol", "oracles.analytic", "oracles.functions",
            "kdpar.executors.server_setup"]
 _ENVIRONMENT_LOCK = threading.Lock()     # around a child's start (child_environment)
 

@@ -114,6 +114,7 @@ from kdpar.samplers.allocation import (
 from kdpar.samplers.base import Plan, Task, TaskResult
 from kdpar.samplers.doublings import fitting_doublings, partial_counts
 from kdpar.samplers.sobol import scrambled_points, sobol_uint32
+from kdpar.samplers.window_max import window_max
 
 
 class PixelAdaptiveParams(bands.BandParams):
@@ -334,12 +335,7 @@ def _funding_arrays(error: np.ndarray, n: np.ndarray, n0: int, width: int,
     unconverged = np.where(full > level, full, 0.0)[size // 2:size // 2 + h]
     if not p.dilation:
         return unconverged.ravel()
-    # imported here: scipy.ndimage costs about 0.18 s to import, and the halo-less calls of
-    # kdpar's main process take the kernel (_dilated_funding) instead
-    from scipy.ndimage import maximum_filter
-
-    near = maximum_filter(np.where(full > level, full, 0.0), size=size, mode="constant",
-                          cval=0.0)[size // 2:size // 2 + h]
+    near = window_max(np.where(full > level, full, 0.0), size)[size // 2:size // 2 + h]
     decay = (n0 / np.maximum(n, 1).astype(np.float64)) ** p.dilation_decay
     return np.maximum(unconverged, near * decay.reshape(h, width)).ravel()
 

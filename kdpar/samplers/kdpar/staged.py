@@ -44,6 +44,7 @@ from kdpar.samplers.kdpar.params import KdparParams, kernel_params
 from kdpar.samplers.kdpar.reconstruct import find_outliers
 from kdpar.samplers.kdpar.tree import Tree
 from kdpar.samplers.sobol import sobol_uint32
+from kdpar.samplers.window_max import window_max
 
 STAGED = 0x73746731          # "stg1": the purpose key of the stage sequences
 BATCH = 1 << 16
@@ -149,13 +150,10 @@ def dilated(err: np.ndarray, n: np.ndarray, n0: int, size: int,
     to hold a feature the more of its samples agree). ``halo`` holds the first-pass errors
     of a ring of :data:`HALO` pixels around the window (the image's neighbours of the
     subspace), so that the dilation sees across the subspace's edges."""
-    from scipy.ndimage import maximum_filter
-
     h, w = err.shape
     full = np.zeros((h + 2 * HALO, w + 2 * HALO)) if halo is None else np.array(halo, float)
     full[HALO:HALO + h, HALO:HALO + w] = err
-    near = maximum_filter(full, size=size, mode="constant", cval=0.0)[HALO:HALO + h,
-                                                                      HALO:HALO + w]
+    near = window_max(full, size)[HALO:HALO + h, HALO:HALO + w]
     return np.maximum(err, near * (n0 / np.maximum(n, 1).astype(np.float64)) ** decay)
 
 
