@@ -76,6 +76,7 @@ def preload() -> None:
 
 
 SRGB_LINEAR_MAX = 0.0031308   # IEC 61966-2-1: below it the encoding is linear
+PNG_COMPRESSION_LEVEL = 1     # zlib's fastest (write_png)
 
 
 def srgb_encode(linear: np.ndarray, exposure: float = 0.0) -> np.ndarray:
@@ -112,6 +113,10 @@ def write_png(path: str | Path, linear: np.ndarray, exposure: float = 0.0,
     h, w = enc.shape[:2]
     spec = oiio.ImageSpec(w, h, 3, oiio.UINT8)
     spec.attribute("oiio:ColorSpace", "sRGB")
+    # zlib level 1 (OpenImageIO's default is 6): the same pixels, a 21 % larger preview,
+    # written in 0.07 s instead of 0.25 s at 1024 x 1024 (billiards), in the write stage
+    # every render waits for
+    spec.attribute("png:compressionLevel", PNG_COMPRESSION_LEVEL)
     for k, v in (metadata or {}).items():
         spec.attribute(k, str(v))
     with atomic_path(path, ".png") as tmp:
