@@ -215,10 +215,15 @@ class Checkpoint:
         write_text(self.folder / f"{stem}.json", json.dumps(record) + "\n")
 
     def _raise_failed(self) -> None:
-        """Raise the error of the first record whose write failed, if one has."""
+        """Raise the error of the first record whose write failed, if one has; forget the
+        records already written."""
+        running = []
         for f in self._pending:
-            if f.done() and f.exception() is not None:
-                self.flush()
+            if not f.done():
+                running.append(f)
+            elif f.exception() is not None:
+                self.flush()            # every record handed over, then raises
+        self._pending = running
 
     def flush(self) -> None:
         """Wait until every record handed over is written; raise the first failed write's
