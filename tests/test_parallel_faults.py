@@ -15,7 +15,13 @@ from kdpar.samplers.base import Task
 from tests.cli_util import run_cli
 from tests.support.faulty_oracle import fault_env
 from tests.support.procs import KDPAR, kill_tree, started, wait_for
-from tests.support.render_util import assert_bit_identical, make_config, raw_config, render_to
+from tests.support.render_util import (
+    HEIGHT,
+    assert_bit_identical,
+    make_config,
+    raw_config,
+    render_to,
+)
 
 # row 20 lies in task 1 (rows 16-31); with 65536-point batches of 4 rows it is in batch 2
 
@@ -74,8 +80,13 @@ def test_kill_9_whole_render_then_resume_bit_identical(tmp_path, clean, after_ta
     cfg.write_text(json.dumps(raw_config(out, oracle="faulty",
                                          executor={"type": "process", "workers": 2})))
     ck = out / "checkpoint"
-    with started([*KDPAR, "render", str(cfg), "--quiet"],
-                 fault_env(mode="sleep", seconds=0.1)) as proc:
+    # every batch sleeps 0.1 s, and the batch holding the last row 30 s: the band with it
+    # is still running when the others are checkpointed, so the render cannot finish (and
+    # clear its checkpoint) between the last record the test waits for and the kill (the
+    # last two bands finish together on 2 workers: a CI run missed that window once)
+    env = fault_env({"mode": "sleep", "seconds": 0.1},
+                    {"mode": "sleep", "seconds": 30.0, "row": HEIGHT - 1})
+    with started([*KDPAR, "render", str(cfg), "--quiet"], env) as proc:
         wait_for(lambda: len(list(ck.glob("task_*.json"))) >= after_tasks, 60, "tasks")
         kill_tree(proc)
     saved = len(list(ck.glob("task_*.json")))
