@@ -6,6 +6,7 @@ stderr, no traceback unless ``--debug``); 130 on Ctrl-C; 1 only for an internal 
 
 from __future__ import annotations
 
+import gc
 import json
 import logging
 import os
@@ -134,6 +135,11 @@ def render(config: str, out: str | None, sets: tuple[str, ...], seed: int | None
              "--resume"]
     with RenderJob(cfg) as job, folder:
         folder.claim(job.config_hash, force)
+        # what the imports, the config and the oracle made (numba's and pydantic's objects
+        # among them) lives as long as the render: the collector's full passes skip it
+        # while the render runs (they took 0.05-0.13 s of its main process); unfrozen after,
+        # so a caller that goes on (the test suite) collects it as before
+        gc.freeze()
         bar = ProgressBar(enabled=None if not quiet else False)
         try:
             try:
@@ -148,6 +154,8 @@ def render(config: str, out: str | None, sets: tuple[str, ...], seed: int | None
             click.echo(f"kdpar: interrupted; {saved} finished task(s) kept in "
                        f"{folder.checkpoint}; resume with: {shlex.join(again)}", err=True)
             sys.exit(130)
+        finally:
+            gc.unfreeze()
         Checkpoint(folder.checkpoint, job.config_hash).clear()
     s = result.stats
     bad = sum(s["sanitized"].values())

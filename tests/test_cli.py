@@ -3,6 +3,7 @@ sanitising of bad oracle samples; once through a real subprocess."""
 
 from __future__ import annotations
 
+import gc
 import json
 import subprocess
 import sys
@@ -18,7 +19,7 @@ from kdpar.config.models import PluginParams
 from kdpar.io.exr import read_exr
 from kdpar.oracle import OracleResult
 from kdpar.reference import reference_config
-from kdpar.render import render
+from kdpar.render import RenderJob, render
 from tests.cli_util import run_cli
 from tests.helpers import function_config
 
@@ -38,6 +39,30 @@ def cfg_path(tmp_path) -> Path:
     p = tmp_path / "c.yaml"
     p.write_text(CONFIG)
     return p
+
+
+def test_render_leaves_the_collector_as_it_found_it(cfg_path, tmp_path, monkeypatch):
+    # the render freezes what its start made (gc.freeze) while it runs, and unfreezes it,
+    # on success and on Ctrl-C, so that an in-process caller collects it as before
+    seen = []
+    real_run = RenderJob.run
+
+    def run(self, **kw):
+        seen.append(gc.get_freeze_count())
+        return real_run(self, **kw)
+
+    monkeypatch.setattr("kdpar.render.RenderJob.run", run)
+    assert gc.get_freeze_count() == 0
+    code, _, err = run_cli("render", str(cfg_path), "--quiet")
+    assert code == 0, err
+    assert seen[0] > 0 and gc.get_freeze_count() == 0
+
+    def interrupted(self, **kw):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr("kdpar.render.RenderJob.run", interrupted)
+    code, _, _ = run_cli("render", str(cfg_path), "--quiet", "--force")
+    assert code == 130 and gc.get_freeze_count() == 0
 
 
 def test_render_writes_outputs_and_stats(cfg_path, tmp_path):
