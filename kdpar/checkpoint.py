@@ -203,10 +203,11 @@ class Checkpoint:
         np.savez(buf, **arrays)
         if self._writer is None:
             self._writer = ThreadPoolExecutor(1, thread_name_prefix="kdpar-checkpoint")
-        self._pending.append(self._writer.submit(self._commit, stem, buf.getvalue(),
+        # the buffer itself, not a copy of it (nothing writes to ``buf`` again)
+        self._pending.append(self._writer.submit(self._commit, stem, buf.getbuffer(),
                                                  {**extra, "fields": meta}))
 
-    def _commit(self, stem: str, blob: bytes, extra: dict[str, Any]) -> None:
+    def _commit(self, stem: str, blob: bytes | memoryview, extra: dict[str, Any]) -> None:
         """Write a record: its ``.npz``, then the ``.json`` that commits it."""
         with atomic_path(self.folder / f"{stem}.npz", ".npz") as tmp:
             tmp.write_bytes(blob)
