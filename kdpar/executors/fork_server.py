@@ -15,8 +15,9 @@ import threading
 from collections.abc import Iterator
 
 # imported once by the fork server, in this order: every worker forked from it starts with
-# them (server_setup: numba's set-up of its CPU target). No scipy: the default samplers
-# and oracles do not import it (a sampler or oracle that does imports it in its worker)
+# them (server_setup: numba's set-up of its CPU target). No scipy of kdpar's own: the
+# default samplers and oracles import none (one that does imports it in its worker);
+# numba's set-up imports scipy.linalg.cython_blas itself, to find a BLAS
 PRELOAD = ["kdpar.executors.process", "kdpar.worker", "kdpar.warm", "kdpar.samplers.kdpar",
            "kdpar.samplers.sobol", "oracles.analytic", "oracles.functions",
            "kdpar.executors.server_setup"]
