@@ -162,16 +162,19 @@ def _sort_along(t, node, dim, vals):
         vals[i] = x
 
 
-@njit(cache=True)
-def _split_median(t, scale, node):
-    """Median split along the longest dimension in the metric ``scale``; the next longest if
-    the samples coincide there. Returns the first child, or -1 if no plane separates them."""
+@njit(cache=True, inline="always")
+def _split_median_into(t, scale, node, lens, vals):
+    """:func:`_split_median` with the caller's scratch (``lens``: D, ``vals``: the width of
+    ``slots``), inlined where a loop splits: a call that passes the tree's tuple increfs
+    and decrefs each of its arrays (72 atomic operations a call, besides the two
+    allocations), and in :func:`insert_points` that was 2.7 % of a three_balls render
+    (perf, 256 x 256, 32 spp)."""
     d = t.lo.shape[1]
     n = t.nsamp[node]
-    lens = (t.hi[node] - t.lo[node]) * scale
+    for j in range(d):
+        lens[j] = (t.hi[node, j] - t.lo[node, j]) * scale[j]
     if t.split_rule[0] == 1:
         _variation_lengths(t, node, lens)
-    vals = np.empty(n)
     for _ in range(d):
         dim = 0
         for j in range(1, d):
@@ -197,7 +200,15 @@ def _split_median(t, scale, node):
         elif a < v < b:
             return _do_split(t, node, dim, v)
         lens[dim] = -1.0
-    return _split_nearest_gap(t, scale, node, vals)
+    return _split_nearest_gap(t, scale, node, vals[:n])
+
+
+@njit(cache=True)
+def _split_median(t, scale, node):
+    """Median split along the longest dimension in the metric ``scale``; the next longest if
+    the samples coincide there. Returns the first child, or -1 if no plane separates them."""
+    return _split_median_into(t, scale, node, np.empty(t.lo.shape[1]),
+                              np.empty(t.nsamp[node]))
 
 
 @njit(cache=True)
@@ -314,6 +325,8 @@ def insert_points(t, cap, first, order, start, hint):
     resumes there)."""
     width = t.slots.shape[1]
     hinted = hint.shape[0] > 0
+    lens = np.empty(t.lo.shape[1])
+    vals = np.empty(width)
     node = 0
     for i in range(start, order.shape[0]):
         s = first + order[i]
@@ -334,7 +347,7 @@ def insert_points(t, cap, first, order, start, hint):
         t.slots[node, t.nsamp[node]] = s
         t.nsamp[node] += 1
         if t.nsamp[node] > cap:
-            _split_median(t, t.scale, node)
+            _split_median_into(t, t.scale, node, lens, vals)
     t.cnt[0].dirty = 0
     return order.shape[0]
 
@@ -626,7 +639,7 @@ def fill_band(t, p, boxes_lo, boxes_hi, cum_vol, n_fake, r, state):
     return n_fake
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _update_leaf(t, p, node):
     """eq. 5-8 of one leaf from its real samples; anisotropic vector of a new leaf (§5.3)."""
     d = t.lo.shape[1]
@@ -739,6 +752,8 @@ def final_split(t, scale):
     """§6: split every inner leaf until it holds one sample (values copied to children),
     along the longest dimension of the metric ``scale``."""
     stack = np.empty(t.cnt[0].nodes + t.pts.shape[0] + 64, np.int64)   # >= the leaf count
+    lens = np.empty(t.lo.shape[1])
+    vals = np.empty(t.slots.shape[1])
     top = 0
     for node in range(t.cnt[0].nodes):
         if t.split_dim[node] < 0 and t.band[node] == 0 and t.nsamp[node] > 1:
@@ -747,7 +762,7 @@ def final_split(t, scale):
     while top > 0:
         top -= 1
         node = stack[top]
-        c = _split_median(t, scale, node)
+        c = _split_median_into(t, scale, node, lens, vals)
         if c < 0:
             continue
         for ch in (c, c + 1):

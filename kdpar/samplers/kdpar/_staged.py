@@ -110,14 +110,24 @@ def _holder(t_lo, t_hi, parent, node, c_lo, c_hi):
 
 @njit(cache=True, inline="always")
 def _masses(t_lo, t_hi, split_dim, split_val, left, q, c_lo, c_hi, mass, order, mix, uniform,
-            start, rest):
+            start, rest, skip, p_left):
     """Mass ``sum ((1 - mix) q + mix uniform) vol(cap C)`` of every node under ``start``
     (:func:`_column_root`) meeting the box C (written into ``mass``); returns the number of
     nodes visited (their ids in ``order``, parents first). C is a pixel's column: beyond x
     and y it spans the whole subspace box, so a leaf's volume there is its own extent,
     ``rest[node]`` (:func:`leaf_extents`, made once a stage: one multiply in place of
     D - 2, measured 0.51 -> 0.40 us a sample in 7-D). The tree comes as its arrays,
-    not the tuple: a call with the tuple copies all of it (measured 0.35 us a call)."""
+    not the tuple: a call with the tuple copies all of it (measured 0.35 us a call).
+
+    Also what :func:`warp_pixel` needs of every visited node, once for the pixel's darts:
+    ``skip[node]``, the first node of its subtree that the split plane of which crosses C
+    (or the leaf) — the nodes above it leave C on one side, and a warp passes them without
+    arithmetic — and, at a node whose plane crosses C, ``p_left[node]``, the probability
+    of its left child. Both are the pixel's own: a node's box cut by C along its split
+    dimension is ``[max(c_lo, lo), min(c_hi, hi)]`` whatever path reached it (a split value
+    lies strictly inside its node's box), so the probability is the one the warp computed
+    at that node for each dart, to the bit. In the largest subspace of three_balls at
+    256 x 256, 32 spp, a dart passed 20 nodes below its column root, of which 5 cross C."""
     n = 0
     order[0] = start
     top = 1
@@ -144,48 +154,57 @@ def _masses(t_lo, t_hi, split_dim, split_val, left, q, c_lo, c_hi, mass, order, 
                 mass[c + 1] = 0.0
     for i in range(n - 1, -1, -1):            # children after parents: reverse order
         node = order[i]
-        if split_dim[node] >= 0:
+        k = split_dim[node]
+        if k >= 0:
             c = left[node]
-            mass[node] = mass[c] + mass[c + 1]
+            ml = mass[c]
+            mr = mass[c + 1]
+            mass[node] = ml + mr
+            s = split_val[node]
+            if s <= c_lo[k]:                  # C lies right of the plane
+                skip[node] = skip[c + 1]
+            elif s >= c_hi[k]:                # left of it
+                skip[node] = skip[c]
+            else:
+                skip[node] = node
+                lo = max(c_lo[k], t_lo[node, k])
+                hi = min(c_hi[k], t_hi[node, k])
+                p_left[node] = ml / (ml + mr) if ml + mr > 0.0 else (s - lo) / (hi - lo)
         else:
             v = (1.0 - mix) * q[node] + mix * uniform
             v *= _overlap(t_lo[node, 0], t_hi[node, 0], c_lo[0], c_hi[0])
             v *= _overlap(t_lo[node, 1], t_hi[node, 1], c_lo[1], c_hi[1])
             mass[node] = v * rest[node]
+            skip[node] = node
     return n
 
 
 @njit(cache=True, inline="always")
-def warp_pixel(split_dim, split_val, left, mass, c_lo, c_hi, u, x, lo, hi, start):
+def warp_pixel(split_dim, split_val, left, skip, p_left, c_lo, c_hi, u, x, lo, hi, start):
     """Warp ``u`` in [0, 1)^D through the tree (its ``split_dim``, ``split_val``, ``left``)
-    restricted to the box ``c_lo..c_hi`` (with ``mass`` from :func:`_masses`) into ``x``:
-    distributed by the density the masses were made of. The descent starts at ``start``
+    restricted to the box ``c_lo..c_hi`` (with ``skip`` and ``p_left`` from :func:`_masses`)
+    into ``x``: distributed by the density the masses were made of (at every node whose
+    plane crosses C the point goes left with probability mass(left) / mass(node), its
+    coordinate rescaled into the child). The descent starts at ``start``
     (:func:`_column_root`); ``lo`` and ``hi`` are scratch. Returns the leaf ``x`` lies in."""
     d = x.shape[0]
-    lo[:] = c_lo
-    hi[:] = c_hi
-    node = start
+    for j in range(d):              # element by element: a slice is a view, and each view
+        lo[j] = c_lo[j]             # increfs and decrefs its array (per dart)
+        hi[j] = c_hi[j]
+    node = skip[start]
     while split_dim[node] >= 0:
         k = split_dim[node]
         s = split_val[node]
         c = left[node]
-        if s <= lo[k]:
-            node = c + 1
-            continue
-        if s >= hi[k]:
-            node = c
-            continue
-        ml = mass[c]
-        mr = mass[c + 1]
-        pl = ml / (ml + mr) if ml + mr > 0.0 else (s - lo[k]) / (hi[k] - lo[k])
+        pl = p_left[node]
         if u[k] < pl:
             u[k] = u[k] / pl
             hi[k] = s
-            node = c
+            node = skip[c]
         else:
             u[k] = (u[k] - pl) / (1.0 - pl)
             lo[k] = s
-            node = c + 1
+            node = skip[c + 1]
     for j in range(d):
         v = lo[j] + u[j] * (hi[j] - lo[j])
         if v >= hi[j]:                       # rounding: stay inside [lo, hi)
@@ -219,6 +238,8 @@ def stage_points(t, q, rest, counts, win, box_lo, box_hi, table, seq, mix, unifo
     x0, y0, w, h, width, height = win
     d = t.lo.shape[1]
     mass = np.zeros(t.lo.shape[0])
+    skip = np.empty(t.lo.shape[0], np.int64)
+    p_left = np.empty(t.lo.shape[0])
     order = np.empty(t.cnt[0].nodes, np.int64)
     c_lo = box_lo.copy()
     c_hi = box_hi.copy()
@@ -243,7 +264,7 @@ def stage_points(t, q, rest, counts, win, box_lo, box_hi, table, seq, mix, unifo
         start = _column_root(t.split_dim, t.split_val, t.left, c_lo, c_hi,
                              _holder(t.lo, t.hi, t.parent, start, c_lo, c_hi))
         _masses(t.lo, t.hi, t.split_dim, t.split_val, t.left, q, c_lo, c_hi, mass, order,
-                mix, uniform[k], start, rest)
+                mix, uniform[k], start, rest, skip, p_left)
         pix = pixel32(col, row, width)
         if seq.owned[k]:
             first = seq.base + seq.used[k]
@@ -255,9 +276,10 @@ def stage_points(t, q, rest, counts, win, box_lo, box_hi, table, seq, mix, unifo
         pixel_seeds(keys, pix, seeds)
         for i in range(n):
             seeded_point(table, first + i, seeds, u)
-            out_leaf[m] = warp_pixel(t.split_dim, t.split_val, t.left, mass, c_lo, c_hi, u,
-                                     x, lo, hi, start)
-            out_pts[m, :] = x
+            out_leaf[m] = warp_pixel(t.split_dim, t.split_val, t.left, skip, p_left, c_lo,
+                                     c_hi, u, x, lo, hi, start)
+            for j in range(d):
+                out_pts[m, j] = x[j]
             out_pix[m] = k
             out_seq[m] = first + i
             m += 1
