@@ -84,7 +84,7 @@ def descending_order(x):
     return order
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _next_group(j, prio, levels, ords, factor, pos, grp, gsize, gi, head_key):
     """Run j (the pixels with more than j doublings, in the priorities' order ``ords``, at
     prediction prio x ``factor[j]``): load its next group of equal predictions from

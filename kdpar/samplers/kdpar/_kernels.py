@@ -163,18 +163,18 @@ def _sort_along(t, node, dim, vals):
 
 
 @njit(cache=True, inline="always")
-def _split_median_into(t, scale, node, lens, vals):
+def _split_median_into(t, scale, node, lens, vals, work):
     """:func:`_split_median` with the caller's scratch (``lens``: D, ``vals``: the width of
-    ``slots``), inlined where a loop splits: a call that passes the tree's tuple increfs
-    and decrefs each of its arrays (72 atomic operations a call, besides the two
-    allocations), and in :func:`insert_points` that was 2.7 % of a three_balls render
-    (perf, 256 x 256, 32 spp)."""
+    ``slots``, ``work``: (4, D)): no allocation per split. Inlining it does not remove the
+    increfs and decrefs of the tree's tuple at every split (numba binds the tuple to the
+    inlined parameter; perf, three_balls 256 x 256, 32 spp: 2.7 % of the render in those
+    atomics at the call, 2.3 % inlined)."""
     d = t.lo.shape[1]
     n = t.nsamp[node]
     for j in range(d):
         lens[j] = (t.hi[node, j] - t.lo[node, j]) * scale[j]
     if t.split_rule[0] == 1:
-        _variation_lengths(t, node, lens)
+        _variation_lengths(t, node, lens, work)
     for _ in range(d):
         dim = 0
         for j in range(1, d):
@@ -207,8 +207,9 @@ def _split_median_into(t, scale, node, lens, vals):
 def _split_median(t, scale, node):
     """Median split along the longest dimension in the metric ``scale``; the next longest if
     the samples coincide there. Returns the first child, or -1 if no plane separates them."""
-    return _split_median_into(t, scale, node, np.empty(t.lo.shape[1]),
-                              np.empty(t.nsamp[node]))
+    d = t.lo.shape[1]
+    return _split_median_into(t, scale, node, np.empty(d), np.empty(t.nsamp[node]),
+                              np.empty((4, d)))
 
 
 @njit(cache=True)
@@ -248,42 +249,52 @@ def _split_nearest_gap(t, scale, node, vals):
 
 
 @njit(cache=True, inline="always")
-def _variation_lengths(t, node, lens):
+def _variation_lengths(t, node, lens, work):
     """Replace ``lens`` (metric lengths) by how much luminance changes across the node along
     each dimension (the least-squares slope of its real samples x the node's extent), when
     the samples vary at all: the split then cuts across the gradient. Dimensions along
     which nothing changes keep a tiny share of their metric length, so ties still split
-    the longest."""
+    the longest. ``work`` is (4, D) scratch.
+
+    Every dimension's sums run over the samples in one pass (each sum in slot order, as
+    one pass per dimension made them: the same bits), not 2 D + 1 passes: the leaf's
+    samples are gathered through ``slots``, and this was a fifth of ``insert_points``
+    (perf, three_balls 256 x 256, 32 spp)."""
     d = t.lo.shape[1]
     m = 0
     fm = 0.0
+    xm = work[0]
+    sxy = work[1]
+    sxx = work[2]
+    g = work[3]
+    for j in range(d):
+        xm[j] = 0.0
+        sxy[j] = 0.0
+        sxx[j] = 0.0
+        g[j] = 0.0
     for q in range(t.nsamp[node]):
         s = t.slots[node, q]
         if t.kind[s] == REAL:
             m += 1
             fm += t.lum[s]
+            for j in range(d):
+                xm[j] += t.pts[s, j]
     if m < 3:
         return
     fm /= m
-    total = 0.0
-    g = np.zeros(d)
     for j in range(d):
-        xm = 0.0
-        for q in range(t.nsamp[node]):
-            s = t.slots[node, q]
-            if t.kind[s] == REAL:
-                xm += t.pts[s, j]
-        xm /= m
-        sxy = 0.0
-        sxx = 0.0
-        for q in range(t.nsamp[node]):
-            s = t.slots[node, q]
-            if t.kind[s] == REAL:
-                dx = t.pts[s, j] - xm
-                sxy += dx * (t.lum[s] - fm)
-                sxx += dx * dx
-        if sxx > 0.0:
-            g[j] = abs(sxy / sxx) * (t.hi[node, j] - t.lo[node, j])
+        xm[j] /= m
+    for q in range(t.nsamp[node]):
+        s = t.slots[node, q]
+        if t.kind[s] == REAL:
+            for j in range(d):
+                dx = t.pts[s, j] - xm[j]
+                sxy[j] += dx * (t.lum[s] - fm)
+                sxx[j] += dx * dx
+    total = 0.0
+    for j in range(d):
+        if sxx[j] > 0.0:
+            g[j] = abs(sxy[j] / sxx[j]) * (t.hi[node, j] - t.lo[node, j])
         total += g[j]
     if total <= 0.0:
         return
@@ -327,6 +338,7 @@ def insert_points(t, cap, first, order, start, hint):
     hinted = hint.shape[0] > 0
     lens = np.empty(t.lo.shape[1])
     vals = np.empty(width)
+    work = np.empty((4, t.lo.shape[1]))
     node = 0
     for i in range(start, order.shape[0]):
         s = first + order[i]
@@ -347,7 +359,7 @@ def insert_points(t, cap, first, order, start, hint):
         t.slots[node, t.nsamp[node]] = s
         t.nsamp[node] += 1
         if t.nsamp[node] > cap:
-            _split_median_into(t, t.scale, node, lens, vals)
+            _split_median_into(t, t.scale, node, lens, vals, work)
     t.cnt[0].dirty = 0
     return order.shape[0]
 
@@ -639,7 +651,7 @@ def fill_band(t, p, boxes_lo, boxes_hi, cum_vol, n_fake, r, state):
     return n_fake
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _update_leaf(t, p, node):
     """eq. 5-8 of one leaf from its real samples; anisotropic vector of a new leaf (§5.3)."""
     d = t.lo.shape[1]
@@ -754,6 +766,7 @@ def final_split(t, scale):
     stack = np.empty(t.cnt[0].nodes + t.pts.shape[0] + 64, np.int64)   # >= the leaf count
     lens = np.empty(t.lo.shape[1])
     vals = np.empty(t.slots.shape[1])
+    work = np.empty((4, t.lo.shape[1]))
     top = 0
     for node in range(t.cnt[0].nodes):
         if t.split_dim[node] < 0 and t.band[node] == 0 and t.nsamp[node] > 1:
@@ -762,7 +775,7 @@ def final_split(t, scale):
     while top > 0:
         top -= 1
         node = stack[top]
-        c = _split_median_into(t, scale, node, lens, vals)
+        c = _split_median_into(t, scale, node, lens, vals, work)
         if c < 0:
             continue
         for ch in (c, c + 1):
