@@ -258,8 +258,8 @@ def _variation_lengths(t, node, lens, work):
 
     Every dimension's sums run over the samples in one pass (each sum in slot order, as
     one pass per dimension made them: the same bits), not 2 D + 1 passes: the leaf's
-    samples are gathered through ``slots``, and this was a fifth of ``insert_points``
-    (perf, three_balls 256 x 256, 32 spp)."""
+    samples are gathered through ``slots``, and these loops held about 15 % of the
+    samples of ``insert_points`` (perf, three_balls 256 x 256, 32 spp)."""
     d = t.lo.shape[1]
     m = 0
     fm = 0.0

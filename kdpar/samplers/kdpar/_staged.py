@@ -120,9 +120,9 @@ def _masses(t_lo, t_hi, split_dim, split_val, left, q, c_lo, c_hi, mass, order, 
     not the tuple: a call with the tuple copies all of it (measured 0.35 us a call).
 
     Also what :func:`warp_pixel` needs of every visited node, once for the pixel's darts:
-    ``skip[node]``, the first node of its subtree that the split plane of which crosses C
-    (or the leaf) — the nodes above it leave C on one side, and a warp passes them without
-    arithmetic — and, at a node whose plane crosses C, ``p_left[node]``, the probability
+    ``skip[node]``, the first node of its subtree whose split plane crosses C (or a leaf):
+    the planes above it leave C on one side, and a warp passes them without arithmetic;
+    and, at a node whose plane crosses C, ``p_left[node]``, the probability
     of its left child. Both are the pixel's own: a node's box cut by C along its split
     dimension is ``[max(c_lo, lo), min(c_hi, hi)]`` whatever path reached it (a split value
     lies strictly inside its node's box), so the probability is the one the warp computed
