@@ -9,7 +9,8 @@ corpus before it and checking it after::
 
 ``make`` / ``check``: the bundled scenes and the closed-form integrands at 32 x 32, 4 spp
 and 48 x 48, 16 spp, serial, every sampler on a few of them (the paper preset too) and the
-first four elsewhere (about 170 renders, 3 minutes on the 2-core machine of docs/).
+first four elsewhere (168 renders; 3 minutes on the 2-core machine of docs/ when numba
+compiles, under a minute warm).
 ``big``: six multi-subspace renders on a process pool of 2 workers (the prelude, the
 replan and the final tasks all run), 12 s; it writes the file if it does not exist and
 compares with it if it does. Exit status 1 when a hash differs.
@@ -25,8 +26,8 @@ from typing import Any
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from results import config  # noqa: E402  (also puts the repository on sys.path)
 
 from kdpar.config.load import load_config  # noqa: E402
 from kdpar.render import render  # noqa: E402
@@ -45,17 +46,11 @@ BIG = [("billiards", 160, 8), ("billiards", 512, 4), ("three_balls", 128, 8),
        ("three_balls", 400, 8), ("spike", 96, 16), ("dragon_dof", 96, 8)]
 
 
-def _config_path(name: str) -> Path:
-    p = ROOT / "configs" / f"{name}.yaml"
-    return p if p.exists() else ROOT / "configs" / "functions" / f"{name}.yaml"
-
-
 def _digest(name: str, size: int, spp: int, sampler: dict[str, Any],
             executor: list[tuple[str, Any]]) -> str:
     sets = [("image.width", size), ("image.height", size), ("samples.spp", spp),
-            ("sampler", sampler), ("output.dir", "/tmp/kdpar-bit-corpus"),
-            ] + executor
-    cfg = load_config(_config_path(name), sets)
+            ("sampler", sampler), ("output.dir", "/tmp/kdpar-bit-corpus"), *executor]
+    cfg = load_config(config(name), sets)
     res = render(cfg)
     h = hashlib.sha256(np.ascontiguousarray(res.image).tobytes())
     for key in sorted(res.aovs):

@@ -163,14 +163,16 @@ def _sort_along(t, node, dim, vals):
 
 
 @njit(cache=True, inline="always")
-def _split_median_into(t, scale, node, lens, vals, work):
-    """:func:`_split_median` with the caller's scratch (``lens``: D, ``vals``: the width of
-    ``slots``, ``work``: (4, D)): no allocation per split. Inlining it does not remove the
+def _split_median_into(t, scale, node, vals, work):
+    """:func:`_split_median` with the caller's scratch (``vals``: the width of ``slots``;
+    ``work``: (5, D), row 0 the metric lengths, rows 1-4 :func:`_variation_lengths`'):
+    no allocation per split where a loop splits. Inlining it does not remove the
     increfs and decrefs of the tree's tuple at every split (numba binds the tuple to the
     inlined parameter; perf, three_balls 256 x 256, 32 spp: 2.7 % of the render in those
     atomics at the call, 2.3 % inlined)."""
     d = t.lo.shape[1]
     n = t.nsamp[node]
+    lens = work[0]
     for j in range(d):
         lens[j] = (t.hi[node, j] - t.lo[node, j]) * scale[j]
     if t.split_rule[0] == 1:
@@ -207,9 +209,8 @@ def _split_median_into(t, scale, node, lens, vals, work):
 def _split_median(t, scale, node):
     """Median split along the longest dimension in the metric ``scale``; the next longest if
     the samples coincide there. Returns the first child, or -1 if no plane separates them."""
-    d = t.lo.shape[1]
-    return _split_median_into(t, scale, node, np.empty(d), np.empty(t.nsamp[node]),
-                              np.empty((4, d)))
+    return _split_median_into(t, scale, node, np.empty(t.nsamp[node]),
+                              np.empty((5, t.lo.shape[1])))
 
 
 @njit(cache=True)
@@ -254,7 +255,7 @@ def _variation_lengths(t, node, lens, work):
     each dimension (the least-squares slope of its real samples x the node's extent), when
     the samples vary at all: the split then cuts across the gradient. Dimensions along
     which nothing changes keep a tiny share of their metric length, so ties still split
-    the longest. ``work`` is (4, D) scratch.
+    the longest. Rows 1-4 of ``work`` (D wide) are scratch.
 
     Every dimension's sums run over the samples in one pass (each sum in slot order, as
     one pass per dimension made them: the same bits), not 2 D + 1 passes: the leaf's
@@ -263,10 +264,10 @@ def _variation_lengths(t, node, lens, work):
     d = t.lo.shape[1]
     m = 0
     fm = 0.0
-    xm = work[0]
-    sxy = work[1]
-    sxx = work[2]
-    g = work[3]
+    xm = work[1]
+    sxy = work[2]
+    sxx = work[3]
+    g = work[4]
     for j in range(d):
         xm[j] = 0.0
         sxy[j] = 0.0
@@ -336,9 +337,8 @@ def insert_points(t, cap, first, order, start, hint):
     resumes there)."""
     width = t.slots.shape[1]
     hinted = hint.shape[0] > 0
-    lens = np.empty(t.lo.shape[1])
     vals = np.empty(width)
-    work = np.empty((4, t.lo.shape[1]))
+    work = np.empty((5, t.lo.shape[1]))
     node = 0
     for i in range(start, order.shape[0]):
         s = first + order[i]
@@ -359,7 +359,7 @@ def insert_points(t, cap, first, order, start, hint):
         t.slots[node, t.nsamp[node]] = s
         t.nsamp[node] += 1
         if t.nsamp[node] > cap:
-            _split_median_into(t, t.scale, node, lens, vals, work)
+            _split_median_into(t, t.scale, node, vals, work)
     t.cnt[0].dirty = 0
     return order.shape[0]
 
@@ -764,9 +764,8 @@ def final_split(t, scale):
     """§6: split every inner leaf until it holds one sample (values copied to children),
     along the longest dimension of the metric ``scale``."""
     stack = np.empty(t.cnt[0].nodes + t.pts.shape[0] + 64, np.int64)   # >= the leaf count
-    lens = np.empty(t.lo.shape[1])
     vals = np.empty(t.slots.shape[1])
-    work = np.empty((4, t.lo.shape[1]))
+    work = np.empty((5, t.lo.shape[1]))
     top = 0
     for node in range(t.cnt[0].nodes):
         if t.split_dim[node] < 0 and t.band[node] == 0 and t.nsamp[node] > 1:
@@ -775,7 +774,7 @@ def final_split(t, scale):
     while top > 0:
         top -= 1
         node = stack[top]
-        c = _split_median_into(t, scale, node, lens, vals, work)
+        c = _split_median_into(t, scale, node, vals, work)
         if c < 0:
             continue
         for ch in (c, c + 1):
