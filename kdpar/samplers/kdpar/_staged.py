@@ -287,6 +287,17 @@ def stage_points(t, q, rest, counts, win, box_lo, box_hi, table, seq, mix, unifo
 
 
 @njit(cache=True)
+def window_pixels(pts, w, h, x0, y0, x1, y1, out):
+    """``out[i]``: the flat (row-major) index of point i's pixel inside the window
+    ``[x0, x1) x [y0, y1)`` (clamped to it)."""
+    nx = x1 - x0
+    for i in range(pts.shape[0]):
+        col = min(max(int(pts[i, 0] * w), x0), x1 - 1) - x0
+        row = min(max(int(pts[i, 1] * h), y0), y1 - 1) - y0
+        out[i] = row * nx + col
+
+
+@njit(cache=True)
 def sample_density(t, stage_q, ratio, uniform, mix, leaf_of, pix_of, base_density, out):
     """``out[i]``: the density (samples per unit volume) that produced sample ``i`` — the
     base layer's plus, for every stage s, ``ratio[pix, s] * q_s`` of the leaf it lay in at

@@ -406,9 +406,9 @@ def window_pixels(pts: np.ndarray, w: int, h: int, window: tuple[int, int, int, 
                   ) -> np.ndarray:
     """Flat (row-major) index of each point's pixel inside ``window`` = (y0, y1, x0, x1)."""
     y0, y1, x0, x1 = window
-    col = np.clip((pts[:, 0] * w).astype(np.int64), x0, x1 - 1) - x0
-    row = np.clip((pts[:, 1] * h).astype(np.int64), y0, y1 - 1) - y0
-    return row * (x1 - x0) + col
+    out = np.empty(len(pts), np.int64)
+    S.window_pixels(pts, w, h, x0, y0, x1, y1, out)
+    return out
 
 
 def reconstruct_staged(config: Config, ref: Staged, base: int
@@ -424,20 +424,22 @@ def reconstruct_staged(config: Config, ref: Staged, base: int
     n = tree.n_samples
     leaf_of = tree.leaf_of_samples()
     real = np.nonzero(a.kind[:n] == REAL)[0]
-    pts = a.pts[real]
+    if len(real) == n:          # no fake samples (the usual case): views, not copies
+        pts, value, leaf_real, lum = a.pts[:n], a.rgb[:n], leaf_of, a.lum[:n]
+    else:
+        pts, value, leaf_real, lum = a.pts[real], a.rgb[real], leaf_of[real], a.lum[real]
     flat = window_pixels(pts, w, h, ref.window)
     rho = np.empty(len(real))
     S.sample_density(a, a.stage_q, ref.ratio, ref.uniform,
                      warp_mix(config.sampler, config.samples.spp, tree.d),
-                     leaf_of[real], flat, float(base) * w * h, rho)
+                     leaf_real, flat, float(base) * w * h, rho)
     wgt = float(w) * float(h) / rho
     npx = (y1 - y0) * (x1 - x0)
     shape = (y1 - y0, x1 - x0)
-    value = a.rgb[real]
     removed = 0
     if config.sampler.noise_removal:            # §6.1 on the samples, in the metric
         p = config.sampler
-        out, nb = find_outliers(pts * tree.scale, a.lum[real], p.outlier_k, p.outlier_tau,
+        out, nb = find_outliers(pts * tree.scale, lum, p.outlier_k, p.outlier_tau,
                                 p.outlier_floor, p.eps0)
         removed = int(out.sum())
         if removed:
