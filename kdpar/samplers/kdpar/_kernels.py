@@ -30,6 +30,7 @@ from kdpar.samplers.kdpar.poisson import log_poisson_radius
 from kdpar.samplers.splitmix import rand as _rand
 
 STACK = 512
+NO_MEDIAN = -2      # _split_median_into found no median plane: try _split_nearest_gap
 NEIGHBOURS = 4096   # samples a best-candidate dart gathers at most (else: a tree search)
 
 
@@ -93,11 +94,11 @@ def _descend(t, x, node):
 
 
 @njit(cache=True, inline="always")
-def _holds(t, node, x):
-    """Whether ``lo <= x < hi`` in the box of ``node`` (the half-open box the descent's
-    ``x >= split_val`` goes right on)."""
-    for j in range(x.shape[0]):
-        if not (t.lo[node, j] <= x[j] < t.hi[node, j]):
+def _holds_sample(t, node, s):
+    """Whether ``lo <= x < hi`` in the box of ``node`` for stored sample ``s`` at ``x``
+    (the half-open box the descent's ``x >= split_val`` goes right on)."""
+    for j in range(t.pts.shape[1]):
+        if not (t.lo[node, j] <= t.pts[s, j] < t.hi[node, j]):
             return False
     return True
 
@@ -116,15 +117,21 @@ def _do_split(t, node, dim, v):
     t.cnt[0].nodes = c + 2
     for k in range(2):
         ch = c + k
-        t.lo[ch, :] = t.lo[node, :]
-        t.hi[ch, :] = t.hi[node, :]
-        t.aniso[ch, :] = t.aniso[node, :]
+        # element by element: a row slice is a view (an atomic reference count each), and
+        # views or calls in the inlined split kept more of the tree tuple's increfs and
+        # decrefs at every split (perf, soft_shadow 512 x 512, 16 spp: 4.6 -> 3.5 % of
+        # the render in atomics called from insert_points)
+        for j in range(t.lo.shape[1]):
+            t.lo[ch, j] = t.lo[node, j]
+            t.hi[ch, j] = t.hi[node, j]
+            t.aniso[ch, j] = t.aniso[node, j]
         t.split_val[ch] = t.split_val[node]
         t.err[ch] = t.err[node]
         t.mean[ch] = t.mean[node]
         t.ideal[ch] = t.ideal[node]
         t.fx[ch] = t.fx[node]
-        t.stage_q[ch, :] = 0.0
+        for j in range(t.stage_q.shape[1]):
+            t.stage_q[ch, j] = 0.0
         t.split_dim[ch] = -1
         t.left[ch] = -1
         t.parent[ch] = node
@@ -166,23 +173,25 @@ def _sort_along(t, node, dim, vals):
 def _split_median_into(t, scale, node, vals, work):
     """:func:`_split_median` with the caller's scratch (``vals``: the width of ``slots``;
     ``work``: (5, D), row 0 the metric lengths, rows 1-4 :func:`_variation_lengths`'):
-    no allocation per split where a loop splits. Inlining it does not remove the
-    increfs and decrefs of the tree's tuple at every split (numba binds the tuple to the
-    inlined parameter; perf, three_balls 256 x 256, 32 spp: 2.7 % of the render in those
-    atomics at the call, 2.3 % inlined)."""
+    no allocation per split where a loop splits. Returns :data:`NO_MEDIAN` where the
+    median coincides along every dimension: the caller then calls
+    :func:`_split_nearest_gap`. The body makes no call and no view: numba binds the tree's
+    tuple to the (inlined) parameter, and fewer of those increfs and decrefs survive the
+    refcount pruning in a body without them (perf, soft_shadow 512 x 512, 16 spp: the
+    split's atomics 4.6 % of the render before, 3.5 % inlined without them, 3.0 % not
+    inlined, within the profile's noise)."""
     d = t.lo.shape[1]
     n = t.nsamp[node]
-    lens = work[0]
     for j in range(d):
-        lens[j] = (t.hi[node, j] - t.lo[node, j]) * scale[j]
+        work[0, j] = (t.hi[node, j] - t.lo[node, j]) * scale[j]
     if t.split_rule[0] == 1:
-        _variation_lengths(t, node, lens, work)
+        _variation_lengths(t, node, work)
     for _ in range(d):
         dim = 0
         for j in range(1, d):
-            if lens[j] > lens[dim]:
+            if work[0, j] > work[0, dim]:
                 dim = j
-        if lens[dim] < 0.0:
+        if work[0, dim] < 0.0:
             break
         _sort_along(t, node, dim, vals)
         k = n // 2
@@ -201,16 +210,19 @@ def _split_median_into(t, scale, node, vals, work):
                 return _do_split(t, node, dim, v)
         elif a < v < b:
             return _do_split(t, node, dim, v)
-        lens[dim] = -1.0
-    return _split_nearest_gap(t, scale, node, vals[:n])
+        work[0, dim] = -1.0
+    return NO_MEDIAN
 
 
 @njit(cache=True)
 def _split_median(t, scale, node):
     """Median split along the longest dimension in the metric ``scale``; the next longest if
     the samples coincide there. Returns the first child, or -1 if no plane separates them."""
-    return _split_median_into(t, scale, node, np.empty(t.nsamp[node]),
-                              np.empty((5, t.lo.shape[1])))
+    vals = np.empty(t.nsamp[node])
+    c = _split_median_into(t, scale, node, vals, np.empty((5, t.lo.shape[1])))
+    if c == NO_MEDIAN:
+        c = _split_nearest_gap(t, scale, node, vals)
+    return c
 
 
 @njit(cache=True)
@@ -250,9 +262,10 @@ def _split_nearest_gap(t, scale, node, vals):
 
 
 @njit(cache=True, inline="always")
-def _variation_lengths(t, node, lens, work):
-    """Replace ``lens`` (metric lengths) by how much luminance changes across the node along
-    each dimension (the least-squares slope of its real samples x the node's extent), when
+def _variation_lengths(t, node, work):
+    """Replace row 0 of ``work`` (the metric lengths) by how much luminance changes across
+    the node along each dimension (the least-squares slope of its real samples x the
+    node's extent), when
     the samples vary at all: the split then cuts across the gradient. Dimensions along
     which nothing changes keep a tiny share of their metric length, so ties still split
     the longest. Rows 1-4 of ``work`` (D wide) are scratch.
@@ -264,46 +277,42 @@ def _variation_lengths(t, node, lens, work):
     d = t.lo.shape[1]
     m = 0
     fm = 0.0
-    xm = work[1]
-    sxy = work[2]
-    sxx = work[3]
-    g = work[4]
     for j in range(d):
-        xm[j] = 0.0
-        sxy[j] = 0.0
-        sxx[j] = 0.0
-        g[j] = 0.0
+        work[1, j] = 0.0
+        work[2, j] = 0.0
+        work[3, j] = 0.0
+        work[4, j] = 0.0
     for q in range(t.nsamp[node]):
         s = t.slots[node, q]
         if t.kind[s] == REAL:
             m += 1
             fm += t.lum[s]
             for j in range(d):
-                xm[j] += t.pts[s, j]
+                work[1, j] += t.pts[s, j]
     if m < 3:
         return
     fm /= m
     for j in range(d):
-        xm[j] /= m
+        work[1, j] /= m
     for q in range(t.nsamp[node]):
         s = t.slots[node, q]
         if t.kind[s] == REAL:
             for j in range(d):
-                dx = t.pts[s, j] - xm[j]
-                sxy[j] += dx * (t.lum[s] - fm)
-                sxx[j] += dx * dx
+                dx = t.pts[s, j] - work[1, j]
+                work[2, j] += dx * (t.lum[s] - fm)
+                work[3, j] += dx * dx
     total = 0.0
     for j in range(d):
-        if sxx[j] > 0.0:
-            g[j] = abs(sxy[j] / sxx[j]) * (t.hi[node, j] - t.lo[node, j])
-        total += g[j]
+        if work[3, j] > 0.0:
+            work[4, j] = abs(work[2, j] / work[3, j]) * (t.hi[node, j] - t.lo[node, j])
+        total += work[4, j]
     if total <= 0.0:
         return
     big = 0.0
     for j in range(d):
-        big = max(big, lens[j])
+        big = max(big, work[0, j])
     for j in range(d):
-        lens[j] = g[j] / total + 1e-3 * lens[j] / big
+        work[0, j] = work[4, j] / total + 1e-3 * work[0, j] / big
 
 
 @njit(cache=True)
@@ -342,14 +351,17 @@ def insert_points(t, cap, first, order, start, hint):
     node = 0
     for i in range(start, order.shape[0]):
         s = first + order[i]
-        x = t.pts[s]
         if hinted:
             node = hint[order[i]]
         else:
             # from the last sample's leaf, up to the first node whose box holds this one
-            while node > 0 and not _holds(t, node, x):
+            while node > 0 and not _holds_sample(t, node, s):
                 node = t.parent[node]
-        node = _descend(t, x, node)
+        # the sample by its index, not a row view: a view per sample is an atomic
+        # increment and decrement of the points' reference count
+        while t.split_dim[node] >= 0:
+            node = t.left[node] + (1 if t.pts[s, t.split_dim[node]] >= t.split_val[node]
+                                   else 0)
         if t.nsamp[node] >= width:
             t.cnt[0].dirty = 0
             return i
@@ -359,7 +371,8 @@ def insert_points(t, cap, first, order, start, hint):
         t.slots[node, t.nsamp[node]] = s
         t.nsamp[node] += 1
         if t.nsamp[node] > cap:
-            _split_median_into(t, t.scale, node, vals, work)
+            if _split_median_into(t, t.scale, node, vals, work) == NO_MEDIAN:
+                _split_nearest_gap(t, t.scale, node, vals[:t.nsamp[node]])
     t.cnt[0].dirty = 0
     return order.shape[0]
 
@@ -775,6 +788,8 @@ def final_split(t, scale):
         top -= 1
         node = stack[top]
         c = _split_median_into(t, scale, node, vals, work)
+        if c == NO_MEDIAN:
+            c = _split_nearest_gap(t, scale, node, vals[:t.nsamp[node]])
         if c < 0:
             continue
         for ch in (c, c + 1):
