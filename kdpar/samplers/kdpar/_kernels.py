@@ -119,7 +119,7 @@ def _do_split(t, node, dim, v):
         ch = c + k
         # element by element: a row slice is a view (an atomic reference count each), and
         # views or calls in the inlined split kept more of the tree tuple's increfs and
-        # decrefs at every split (perf, soft_shadow 512 x 512, 16 spp: 4.6 -> 3.5 % of
+        # decrefs at every split (perf, soft_shadow 512 x 512, 16 spp: 4.2-4.7 -> 3.5 % of
         # the render in atomics called from insert_points)
         for j in range(t.lo.shape[1]):
             t.lo[ch, j] = t.lo[node, j]
@@ -178,7 +178,7 @@ def _split_median_into(t, scale, node, vals, work):
     :func:`_split_nearest_gap`. The body makes no call and no view: numba binds the tree's
     tuple to the (inlined) parameter, and fewer of those increfs and decrefs survive the
     refcount pruning in a body without them (perf, soft_shadow 512 x 512, 16 spp: the
-    split's atomics 4.6 % of the render before, 3.5 % inlined without them, 3.0 % not
+    split's atomics 4.2-4.7 % of the render before, 3.5 % inlined without them, 3.0 % not
     inlined, within the profile's noise)."""
     d = t.lo.shape[1]
     n = t.nsamp[node]
