@@ -30,8 +30,8 @@ def add_counts(total: dict[str, int], more: dict[str, int]) -> dict[str, int]:
 @njit(cache=True)
 def _count_bad(rgb):
     """(samples with a NaN, with an Inf, with a negative channel and neither) of ``(n, c)``
-    radiance, in one pass (the NumPy version made 13 passes: 6 % of a cheap oracle's
-    refine)."""
+    radiance, in one pass (the NumPy version made 13 passes: 7 % of the tasks' time with
+    a closed-form oracle, soft_shadow 512 x 512, 16 spp)."""
     nan = 0
     inf = 0
     neg = 0

@@ -265,10 +265,9 @@ def _split_nearest_gap(t, scale, node, vals):
 def _variation_lengths(t, node, work):
     """Replace row 0 of ``work`` (the metric lengths) by how much luminance changes across
     the node along each dimension (the least-squares slope of its real samples x the
-    node's extent), when
-    the samples vary at all: the split then cuts across the gradient. Dimensions along
-    which nothing changes keep a tiny share of their metric length, so ties still split
-    the longest. Rows 1-4 of ``work`` (D wide) are scratch.
+    node's extent), when the samples vary at all: the split then cuts across the gradient.
+    Dimensions along which nothing changes keep a tiny share of their metric length, so
+    ties still split the longest. Rows 1-4 of ``work`` (D wide) are scratch.
 
     Every dimension's sums run over the samples in one pass (each sum in slot order, as
     one pass per dimension made them: the same bits), not 2 D + 1 passes: the leaf's
