@@ -6,10 +6,7 @@ With ``samples.strict`` they are an error instead. Counts go into stats.json und
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
-from numba import njit
 
 from kdpar.errors import SampleSanityError
 from kdpar.oracle import Oracle, OracleResult
@@ -27,44 +24,15 @@ def add_counts(total: dict[str, int], more: dict[str, int]) -> dict[str, int]:
     return total
 
 
-@njit(cache=True)
-def _count_bad(rgb):
-    """(samples with a NaN, with an Inf, with a negative channel and neither) of ``(n, c)``
-    radiance, in one pass (the NumPy version made 13 passes: 7 % of the tasks' time with
-    a closed-form oracle, soft_shadow 512 x 512, 16 spp)."""
-    nan = 0
-    inf = 0
-    neg = 0
-    for i in range(rgb.shape[0]):
-        has_nan = False
-        has_inf = False
-        has_neg = False
-        for c in range(rgb.shape[1]):
-            v = rgb[i, c]
-            if math.isnan(v):
-                has_nan = True
-            elif math.isinf(v):
-                has_inf = True
-            elif v < 0.0:
-                has_neg = True
-        nan += has_nan
-        inf += has_inf
-        neg += has_neg and not has_nan and not has_inf
-    return nan, inf, neg
-
-
 def sanitize_rgb(rgb: np.ndarray, strict: bool = False) -> tuple[np.ndarray, dict[str, int]]:
     """Replace NaN, +-Inf and negative channel values by 0; count the samples affected."""
+    # the jitted pass lives apart: importing this module (the CLI does, before it reads a
+    # config) must not import numba (0.5 s before a malformed config's error)
+    from kdpar._sanitize import count_bad
+
     rgb = np.asarray(rgb, dtype=np.float64)
-    if rgb.ndim == 2:
-        nan, inf, neg = _count_bad(rgb)
-        counts = {"nan": int(nan), "inf": int(inf), "negative": int(neg)}
-    else:
-        isnan = np.isnan(rgb).any(axis=-1)
-        isinf = np.isinf(rgb).any(axis=-1)
-        isneg = (rgb < 0).any(axis=-1) & ~isnan & ~isinf
-        counts = {"nan": int(isnan.sum()), "inf": int(isinf.sum()),
-                  "negative": int(isneg.sum())}
+    nan, inf, neg = count_bad(rgb.reshape(-1, rgb.shape[-1]))     # a sample per last axis
+    counts = {"nan": int(nan), "inf": int(inf), "negative": int(neg)}
     if counts["nan"] or counts["inf"] or counts["negative"]:
         if strict:
             raise SampleSanityError(
