@@ -287,17 +287,6 @@ def stage_points(t, q, rest, counts, win, box_lo, box_hi, table, seq, mix, unifo
 
 
 @njit(cache=True)
-def window_pixels(pts, w, h, x0, y0, x1, y1, out):
-    """``out[i]``: the flat (row-major) index of point i's pixel inside the window
-    ``[x0, x1) x [y0, y1)`` (clamped to it)."""
-    nx = x1 - x0
-    for i in range(pts.shape[0]):
-        col = min(max(int(pts[i, 0] * w), x0), x1 - 1) - x0
-        row = min(max(int(pts[i, 1] * h), y0), y1 - 1) - y0
-        out[i] = row * nx + col
-
-
-@njit(cache=True)
 def sample_density(t, stage_q, ratio, uniform, mix, leaf_of, pix_of, base_density, out):
     """``out[i]``: the density (samples per unit volume) that produced sample ``i`` — the
     base layer's plus, for every stage s, ``ratio[pix, s] * q_s`` of the leaf it lay in at
@@ -375,12 +364,26 @@ def node_variance(t, prior, out):
 
 
 @njit(cache=True, inline="always")
-def _add_sample(stats, pts, rgb, seq, i, win):
-    """Add sample ``i`` to its window pixel's sums; returns the pixel."""
+def _window_pixel(pts, i, win):
+    """The flat (row-major) index of point ``i``'s pixel inside the window ``win = (x0, y0,
+    w, h, W, H)`` (clamped to it)."""
     x0, y0, w, h, width, height = win
     col = min(max(int(pts[i, 0] * width), x0), x0 + w - 1) - x0
     row = min(max(int(pts[i, 1] * height), y0), y0 + h - 1) - y0
-    k = row * w + col
+    return row * w + col
+
+
+@njit(cache=True)
+def window_pixels(pts, win, out):
+    """``out[i]``: :func:`_window_pixel` of every point."""
+    for i in range(pts.shape[0]):
+        out[i] = _window_pixel(pts, i, win)
+
+
+@njit(cache=True, inline="always")
+def _add_sample(stats, pts, rgb, seq, i, win):
+    """Add sample ``i`` to its window pixel's sums; returns the pixel."""
+    k = _window_pixel(pts, i, win)
     stats.n[k] += 1
     for c in range(3):
         stats.s[k, c] += rgb[i, c]

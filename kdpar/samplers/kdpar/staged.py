@@ -407,7 +407,7 @@ def window_pixels(pts: np.ndarray, w: int, h: int, window: tuple[int, int, int, 
     """Flat (row-major) index of each point's pixel inside ``window`` = (y0, y1, x0, x1)."""
     y0, y1, x0, x1 = window
     out = np.empty(len(pts), np.int64)
-    S.window_pixels(pts, w, h, x0, y0, x1, y1, out)
+    S.window_pixels(pts, (x0, y0, x1 - x0, y1 - y0, w, h), out)
     return out
 
 
