@@ -109,13 +109,13 @@ def render(config: str, out: str | None, sets: tuple[str, ...], seed: int | None
     Finished tasks are checkpointed in OUTPUT/checkpoint while the render runs (removed
     when it succeeds); after a crash or Ctrl-C, --resume re-runs only the unfinished ones.
     """
+    _start_pool_early(config, sets)     # before the imports below (0.2 s): they overlap it
     from kdpar.checkpoint import Checkpoint
     from kdpar.outdir import OutputFolder
     from kdpar.progress import ProgressBar
     from kdpar.render import RenderJob, load_reference, write_outputs
 
     _setup_logging(quiet)
-    _start_pool_early(config, sets)
     from kdpar.warm import init_numba_in_background
 
     init_numba_in_background()          # overlaps loading the config

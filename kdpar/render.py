@@ -281,7 +281,9 @@ def task_stage(executor: Executor, config: Config, plan: Plan, ckpt: Checkpoint 
             take(res)
         todo = [t for t in todo if t.id not in here]
     preload()   # the write stage's imports, while this process waits for the tasks
-    for res in executor.map(worker.run_task, config, todo):
+    # nothing left (every prelude task ran here): no map, which would wait for the pool's
+    # start; what comes next (replan) overlaps it instead
+    for res in executor.map(worker.run_task, config, todo) if todo else ():
         take(res)
     return _Tasks(results, resumed, time.perf_counter() - t0, len(here))
 

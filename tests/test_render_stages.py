@@ -31,11 +31,14 @@ def test_wall_s_is_the_whole_render_including_the_write(root, tmp_path, monkeypa
         time.sleep(1.0)
         return png(*args, **kwargs)
 
+    args = ("render", str(root / "configs/functions/edge.yaml"), "-o", str(tmp_path),
+            "--set", "image.width=8", "--set", "image.height=8", "--quiet", "--force")
+    # a first render imports the modules loading the config needs (1 s in a fresh
+    # process, outside wall_s by design): the timed one measures the render, not them
+    assert run_cli(*args)[0] == 0
     monkeypatch.setattr(render_module, "write_png", slow_png)
     t0 = time.perf_counter()
-    code, _, err = run_cli("render", str(root / "configs/functions/edge.yaml"), "-o",
-                           str(tmp_path), "--set", "image.width=8", "--set", "image.height=8",
-                           "--quiet")
+    code, _, err = run_cli(*args)
     whole = time.perf_counter() - t0
     assert code == 0, err
     s = json.loads((tmp_path / "stats.json").read_text())
@@ -79,12 +82,26 @@ def test_prelude_tasks_run_here_while_no_worker_is_ready_change_no_pixel(monkeyp
     plain = render(cfg)
     tasks = plain.stats["tasks"]
     assert tasks >= 3 and plain.stats["prelude_tasks_in_main"] == 0
+    from kdpar.executors.serial import SerialExecutor
+
+    maps: list[int] = []
+    real_map = SerialExecutor.map
+
+    def counted_map(self, fn, config, todo):
+        maps.append(len(todo))
+        return real_map(self, fn, config, todo)
+
+    monkeypatch.setattr(SerialExecutor, "map", counted_map)
     for calls, here in ((1, 1), (10 ** 6, tasks)):   # some here and the rest in "workers"
         _ready_after(monkeypatch, calls)
+        maps.clear()
         r = render(cfg)
         assert r.stats["prelude_tasks_in_main"] == here
         np.testing.assert_array_equal(r.image, plain.image)
         assert r.stats["samples"] == plain.stats["samples"] == cfg.total_samples
+        # with every prelude task done here, no map of nothing (it would wait for the
+        # pool's start, which replan overlaps instead): only the final tasks' map
+        assert maps == ([tasks - 1, tasks] if here < tasks else [tasks])
 
 
 def test_kdpar_turns_numpys_huge_pages_off_unless_told_otherwise():
