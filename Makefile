@@ -13,9 +13,16 @@ BLENDER_VENV := .venv-blender
 BLENDER_STAMP := $(BLENDER_VENV)/.installed
 BLENDER_REQ := oracles/blender/requirements.txt
 
-.PHONY: setup apt demo test test-all bench bench-quick lint clean
+.PHONY: setup apt bytecode demo test test-all bench bench-quick lint clean
 
-setup: apt $(STAMP) $(BLENDER_STAMP)
+setup: apt $(STAMP) $(BLENDER_STAMP) bytecode
+
+# kdpar's own bytecode, written here once (0.1 s when up to date): an editable install
+# compiles none, and where PYTHONDONTWRITEBYTECODE is set (many container images) every
+# kdpar process would compile its ~40 modules from source at start (0.14 s a command,
+# measured on three_balls 64 x 64: the main process and the pool's fork server both)
+bytecode: $(STAMP)
+	@$(PY) -m compileall -q kdpar oracles
 
 apt:
 	@if [ "$$(id -u)" = "0" ] && command -v apt-get >/dev/null; then \
