@@ -341,6 +341,18 @@ def equal_time_tracer(args) -> list[str]:
                          [ANY], sobol_more=[] if args.quick else [64, 128])
 
 
+def equal_time_paper(args) -> list[str]:
+    """Issue 13's row again at two paper scenes' own resolutions (three_balls 400 x 400,
+    dragon_dof 300 x 300; billiards and street are 1024 x 1024, past this run's budget):
+    there a render's fixed start-up is a smaller part of it than at 256 x 256."""
+    if args.quick:
+        return []
+    return equal_time_at(args, 0, 0, "Target <= 1.0 (issue 13).",
+                         sizes={"three_balls": 400, "dragon_dof": 300},
+                         ladders=([4, 8, 16, 32, 64], [2, 4, 8, 16, 32]),
+                         tag="equal_time_paper")
+
+
 def _at_time(curve: list, t: float) -> tuple[float | None, str]:
     """A line's relMSE at wall time ``t`` read off its own curve (``<=`` its best when all
     of it finished sooner; None when its fastest render took longer)."""
@@ -352,18 +364,27 @@ def _at_time(curve: list, t: float) -> tuple[float | None, str]:
 
 def equal_time_at(args, cost_us: float, size: int, target: str,
                   extra: list[tuple[str, list[str]]] = (),
-                  sobol_more: list[int] = ()) -> list[str]:
+                  sobol_more: list[int] = (), sizes: dict[str, int] | None = None,
+                  ladders: tuple[list[int], list[int]] | None = None,
+                  tag: str | None = None) -> list[str]:
+    """kdpar's relMSE at Sobol's wall times on SCENES8 at ``size`` (or on the scenes of
+    ``sizes``, each at its own size), with ``ladders`` = (Sobol's spp, kdpar's) if given."""
     ladder = [2, 4] if args.quick else [2, 4, 8, 16, 32]
     kd_ladder = [1, *ladder]  # kdpar costs more per sample: its curve starts lower
+    if ladders is not None:
+        ladder, kd_ladder = ladders
+    sizes = sizes or {scene: size for scene in SCENES8}
     lines_img: list[str] = []
-    tag = "equal_time" if cost_us == 20 else f"equal_time_cost{cost_us:g}"
+    tag = tag or ("equal_time" if cost_us == 20 else f"equal_time_cost{cost_us:g}")
     cost = (f"each sample costing {cost_us:g} us of CPU on top of the tracer" if cost_us
             else "the embedded tracer alone (no added cost)")
     kd_lines = [("kdpar", ["sampler.type=kdpar"]), *extra]
     head = "".join(f" {name} relMSE at that time | ratio |" for name, _ in kd_lines)
-    lines = [f"## Equal time: kdpar vs sobol with `oracle.cost_us: {cost_us:g}` (2 workers)",
-             "",
-             f"{size} x {size}, seeds 0-{args.seeds - 1}; every render on a process pool of 2 "
+    at = ", ".join(f"{name} {px} x {px}" for name, px in sizes.items()) \
+        if len(set(sizes.values())) > 1 else f"{size} x {size}"
+    lines = [f"## Equal time: kdpar vs sobol with `oracle.cost_us: {cost_us:g}` (2 workers, "
+             f"{at})", "",
+             f"{at}, seeds 0-{args.seeds - 1}; every render on a process pool of 2 "
              f"workers, {cost}; wall time is "
              "the render's own (stats.json `wall_s`, pool start-up included). At each Sobol "
              "point (its mean wall time over seeds), kdpar's relMSE is read off its own "
@@ -371,8 +392,8 @@ def equal_time_at(args, cost_us: float, size: int, target: str,
              f"ratio is kdpar / sobol there. {target}", "",
              f"| scene | sobol spp | wall s | sobol relMSE |{head}",
              "|---|---|---|---|" + "---|---|" * len(kd_lines)]
-    for scene in SCENES8:
-        common = [("image.width", size), ("image.height", size), *POOL]
+    for scene, px in sizes.items():
+        common = [("image.width", px), ("image.height", px), *POOL]
         res = sweep(f"{tag}_{scene}", scene, [
             "sampler.type=sobol", f"samples.spp={','.join(map(str, [*ladder, *sobol_more]))}",
             f"oracle.cost_us={cost_us:g}"], args.seeds, common, args)
@@ -400,7 +421,7 @@ def equal_time_at(args, cost_us: float, size: int, target: str,
 
 
 SECTIONS = {"fig6": fig6, "fig8": fig8, "fig9": fig9, "equal_time": equal_time,
-            "equal_time_tracer": equal_time_tracer}
+            "equal_time_tracer": equal_time_tracer, "equal_time_paper": equal_time_paper}
 
 
 def main() -> None:
