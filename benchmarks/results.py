@@ -347,7 +347,7 @@ def equal_time_paper(args) -> list[str]:
     there a render's fixed start-up is a smaller part of it than at 256 x 256."""
     if args.quick:
         return []
-    return equal_time_at(args, 0, 0, "Target <= 1.0 (issue 13).",
+    return equal_time_at(args, 0, None, "Target <= 1.0 (issue 13).",
                          sizes={"three_balls": 400, "dragon_dof": 300},
                          ladders=([4, 8, 16, 32, 64], [2, 4, 8, 16, 32]),
                          tag="equal_time_paper")
@@ -362,7 +362,7 @@ def _at_time(curve: list, t: float) -> tuple[float | None, str]:
     return at, ""
 
 
-def equal_time_at(args, cost_us: float, size: int, target: str,
+def equal_time_at(args, cost_us: float, size: int | None, target: str,
                   extra: list[tuple[str, list[str]]] = (),
                   sobol_more: list[int] = (), sizes: dict[str, int] | None = None,
                   ladders: tuple[list[int], list[int]] | None = None,
@@ -380,8 +380,9 @@ def equal_time_at(args, cost_us: float, size: int, target: str,
             else "the embedded tracer alone (no added cost)")
     kd_lines = [("kdpar", ["sampler.type=kdpar"]), *extra]
     head = "".join(f" {name} relMSE at that time | ratio |" for name, _ in kd_lines)
-    at = ", ".join(f"{name} {px} x {px}" for name, px in sizes.items()) \
-        if len(set(sizes.values())) > 1 else f"{size} x {size}"
+    one = set(sizes.values())
+    at = f"{min(one)} x {min(one)}" if len(one) == 1 else \
+        ", ".join(f"{name} {px} x {px}" for name, px in sizes.items())
     lines = [f"## Equal time: kdpar vs sobol with `oracle.cost_us: {cost_us:g}` (2 workers, "
              f"{at})", "",
              f"{at}, seeds 0-{args.seeds - 1}; every render on a process pool of 2 "
