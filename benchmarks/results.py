@@ -349,7 +349,9 @@ def equal_time_paper(args) -> list[str]:
         return []
     return equal_time_at(args, 0, None, "Target <= 1.0 (issue 13).",
                          sizes={"three_balls": 400, "dragon_dof": 300},
-                         ladders=([4, 8, 16, 32, 64], [2, 4, 8, 16, 32]),
+                         # to 128 / 64 spp: the curves met at about kdpar's 32 spp
+                         # (4.5 s on three_balls) in the run that stopped at 64 / 32
+                         ladders=([4, 8, 16, 32, 64, 128], [2, 4, 8, 16, 32, 64]),
                          tag="equal_time_paper")
 
 
