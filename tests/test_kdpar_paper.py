@@ -14,8 +14,10 @@ from kdpar.film import combine
 from kdpar.render import render
 from kdpar.samplers.kdpar import _kernels as K
 from kdpar.samplers.kdpar.layout import REAL, Leaves, Shear, SubImage
-from kdpar.samplers.kdpar.reconstruct import find_outliers
+from kdpar.samplers.kdpar.params import KdparParams, kernel_params
+from kdpar.samplers.kdpar.reconstruct import find_outliers, rows_of
 from kdpar.samplers.kdpar.refine import refine
+from kdpar.samplers.kdpar.tree import Tree
 from tests.support.fireflies import inject_fireflies
 
 ROOT = "configs/functions"
@@ -118,17 +120,51 @@ def test_linear_integrated_exactly_when_leaves_lie_in_pixels():
     assert np.abs(rgb[..., 0] / wt - exact).max() < 1e-12
 
 
+def _tree_of(pts: np.ndarray, size: float, cap: int = 8) -> Tree:
+    """The sampler's tree over ``pts`` in [0, size)^2 (metric: pixel units)."""
+    params = KdparParams(type="kdpar")
+    tree = Tree(np.zeros(2), np.ones(2), cap, np.full(2, size),
+                kernel_params(params, cap, int(size), int(size), None, -1, False))
+    tree.add_samples(pts / size, REAL, np.zeros((len(pts), 3)))
+    return tree
+
+
 def test_outliers_fireflies_removed_smooth_left_alone():
     rng = np.random.default_rng(0)
     pts = rng.random((4000, 2)) * 64
-    smooth = 0.2 + 0.8 * np.exp(-((pts - 32) ** 2).sum(axis=1) / (2 * 10.0 ** 2))
-    out, _ = find_outliers(pts, smooth, 8, 3.0, 20.0, 0.02)
+    tree = _tree_of(pts, 64.0)
+    pm = tree.a.pts[:len(pts)] * tree.scale
+    row = rows_of(np.arange(len(pts)), len(pts))
+    smooth = 0.2 + 0.8 * np.exp(-((pm - 32) ** 2).sum(axis=1) / (2 * 10.0 ** 2))
+    out, _ = find_outliers(pm, smooth, 8, 3.0, 20.0, 0.02, tree, row)
     assert out.sum() == 0
     fire = smooth.copy()
     inj = rng.choice(len(pts), 12, replace=False)
     fire[inj] *= 1e4
-    out, _ = find_outliers(pts, fire, 8, 3.0, 20.0, 0.02)
+    out, _ = find_outliers(pm, fire, 8, 3.0, 20.0, 0.02, tree, row)
     assert set(np.nonzero(out)[0]) == set(inj)
+    without_tree, _ = find_outliers(pm, fire, 8, 3.0, 20.0, 0.02)     # the cKDTree path
+    assert np.array_equal(without_tree, out)
+
+
+@pytest.mark.parametrize("cap", [1, 8, 32])
+def test_neighbours_from_the_tree_are_the_nearest(cap):
+    """nearest_rows walks the sampler's tree: the same k nearest, in the same order, as a
+    brute-force search (and cKDTree), with samples that do not count left out."""
+    from kdpar.samplers.kdpar._neighbours import nearest_rows
+
+    rng = np.random.default_rng(cap)
+    pts = rng.random((1500, 2)) * 48
+    tree = _tree_of(pts, 48.0, cap)
+    keep = np.nonzero(rng.random(len(pts)) < 0.8)[0]        # the others: row -1
+    pm = np.ascontiguousarray(tree.a.pts[keep] * tree.scale)
+    leaders = np.arange(0, len(keep), 7)
+    got = np.empty((len(leaders), 9), np.int64)
+    assert nearest_rows(tree.a, rows_of(keep, len(pts)), pm, leaders, 9, got) == 9
+    d2 = ((pm[leaders, None, :] - pm[None, :, :]) ** 2).sum(axis=-1)
+    want = np.argsort(d2, axis=1, kind="stable")[:, :9]
+    assert np.array_equal(got, want)
+    assert np.array_equal(got, cKDTree(pm).query(pm[leaders], k=9)[1])
 
 
 def test_outlier_removal_end_to_end_removes_injected_firefly(root, monkeypatch):
