@@ -53,8 +53,11 @@ def _command(config: str, size: int, spp: int, workers: int, out: Path) -> list[
 
 
 def _digest(out: Path) -> str:
-    """The PNG's bytes (8-bit, so a changed pixel shows; the EXR carries the run's stats)."""
-    return hashlib.sha256((out / "image.png").read_bytes()).hexdigest()[:16]
+    """The hash of the linear image's pixels (the EXR's RGB, float32)."""
+    from kdpar.io.exr import read_exr
+
+    rgb, _, _ = read_exr(out / "image.exr")
+    return hashlib.sha256(np.ascontiguousarray(rgb).tobytes()).hexdigest()[:16]
 
 
 def _task_cpu(out: Path) -> float:
