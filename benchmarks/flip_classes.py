@@ -32,9 +32,7 @@ SAMPLERS = ("sobol", "pixel_adaptive", "kdpar")
 
 def one(args: tuple) -> tuple[str, int, float, list[float]]:
     """(sampler, spp, mean FLIP, per-class FLIP shares) of one render."""
-    import flip_evaluator
-
-    from kdpar.io.images import srgb_encode
+    from kdpar.metrics import flip_map
     from kdpar.render import render
 
     name, size, spp, sampler, seed = args
@@ -42,11 +40,8 @@ def one(args: tuple) -> tuple[str, int, float, list[float]]:
     ref = Q.reference(name, size)
     img = np.asarray(render(Q._config(name, size, [("samples.spp", spp),
                                                    *Q.SAMPLERS[sampler]], seed)).image)
-    a = np.ascontiguousarray(srgb_encode(ref), dtype=np.float32)
-    b = np.ascontiguousarray(srgb_encode(img), dtype=np.float32)
-    err, mean, _ = flip_evaluator.evaluate(a, b, "LDR", inputsRGB=True, applyMagma=False)
+    err, mean = flip_map(img, ref)
     cls = Q.pixel_classes(ref)
-    err = np.asarray(err).reshape(cls.shape)
     return sampler, spp, float(mean), [float(err[cls == k].sum() / err.size)
                                        for k in range(len(Q.CLASSES))]
 

@@ -36,8 +36,9 @@ def psnr(img: np.ndarray, ref: np.ndarray) -> float:
     return math.inf if m == 0 else 10.0 * math.log10(1.0 / m)
 
 
-def flip(img: np.ndarray, ref: np.ndarray) -> float:
-    """Mean LDR-FLIP error of the sRGB encodings (0 = identical)."""
+def flip_map(img: np.ndarray, ref: np.ndarray) -> tuple[np.ndarray, float]:
+    """LDR-FLIP of the sRGB encodings: the per-pixel error map ``(h, w)`` and its mean
+    (zeros and 0 for identical encodings)."""
     import flip_evaluator
 
     from kdpar.io.images import srgb_encode
@@ -46,9 +47,14 @@ def flip(img: np.ndarray, ref: np.ndarray) -> float:
     a = np.ascontiguousarray(srgb_encode(ref), dtype=np.float32)
     b = np.ascontiguousarray(srgb_encode(img), dtype=np.float32)
     if np.array_equal(a, b):
-        return 0.0
-    _, mean, _ = flip_evaluator.evaluate(a, b, "LDR", inputsRGB=True, applyMagma=False)
-    return float(mean)
+        return np.zeros(a.shape[:2]), 0.0
+    err, mean, _ = flip_evaluator.evaluate(a, b, "LDR", inputsRGB=True, applyMagma=False)
+    return np.asarray(err).reshape(a.shape[:2]), float(mean)
+
+
+def flip(img: np.ndarray, ref: np.ndarray) -> float:
+    """Mean LDR-FLIP error of the sRGB encodings (0 = identical)."""
+    return flip_map(img, ref)[1]
 
 
 def all_metrics(img: np.ndarray, ref: np.ndarray) -> dict[str, float]:
