@@ -14,6 +14,8 @@ import math
 import numpy as np
 from numba import njit
 
+from kdpar.samplers._nearest import insert_nearest
+
 
 @njit(cache=True)
 def nearest_rows(t, row, pm, leaders, k, out):
@@ -76,19 +78,10 @@ def nearest_rows(t, row, pm, leaders, k, out):
                 for j in range(d):
                     e = pm[r, j] - x[j]
                     d2 += e * e
-                if m == k and not d2 < worst:
-                    continue
-                p = m if m < k else k - 1       # insertion into the sorted list; a tie
-                while p > 0 and dist[p - 1] > d2:   # keeps the one found first in front
-                    dist[p] = dist[p - 1]
-                    idx[p] = idx[p - 1]
-                    p -= 1
-                dist[p] = d2
-                idx[p] = r
-                if m < k:
-                    m += 1
-                if m == k:
-                    worst = dist[k - 1]
+                if d2 < worst:
+                    m = insert_nearest(dist, idx, m, k, d2, r)
+                    if m == k:
+                        worst = dist[k - 1]
         for j in range(m):
             out[i, j] = idx[j]
         fewest = min(fewest, m)

@@ -28,6 +28,7 @@ import math
 import numpy as np
 from numba import njit
 
+from kdpar.samplers._nearest import insert_nearest
 from kdpar.samplers.splitmix import rand as _rand
 
 # counters (cnt)
@@ -456,15 +457,7 @@ def _knn(split, sval, left, nsamp, slots, pts, scale, s, k, out_i, out_d, stack,
                     u = (pts[t, j] - pts[s, j]) * scale[j]
                     dist += u * u
                 if dist < worst:
-                    pos = found if found < k else k - 1
-                    while pos > 0 and out_d[pos - 1] > dist:
-                        out_d[pos] = out_d[pos - 1]
-                        out_i[pos] = out_i[pos - 1]
-                        pos -= 1
-                    out_d[pos] = dist
-                    out_i[pos] = t
-                    if found < k:
-                        found += 1
+                    found = insert_nearest(out_d, out_i, found, k, dist, t)
                     if found == k:
                         worst = out_d[k - 1]
             continue
