@@ -134,14 +134,13 @@ def test_outliers_fireflies_removed_smooth_left_alone():
     pts = rng.random((4000, 2)) * 64
     tree = _tree_of(pts, 64.0)
     pm = tree.a.pts[:len(pts)] * tree.scale
-    row = rows_of(np.arange(len(pts)), len(pts))
     smooth = 0.2 + 0.8 * np.exp(-((pm - 32) ** 2).sum(axis=1) / (2 * 10.0 ** 2))
-    out, _ = find_outliers(pm, smooth, 8, 3.0, 20.0, 0.02, tree, row)
+    out, _ = find_outliers(pm, smooth, 8, 3.0, 20.0, 0.02, tree)
     assert out.sum() == 0
     fire = smooth.copy()
     inj = rng.choice(len(pts), 12, replace=False)
     fire[inj] *= 1e4
-    out, _ = find_outliers(pm, fire, 8, 3.0, 20.0, 0.02, tree, row)
+    out, _ = find_outliers(pm, fire, 8, 3.0, 20.0, 0.02, tree)
     assert set(np.nonzero(out)[0]) == set(inj)
     without_tree, _ = find_outliers(pm, fire, 8, 3.0, 20.0, 0.02)     # the cKDTree path
     assert np.array_equal(without_tree, out)

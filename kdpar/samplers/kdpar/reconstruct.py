@@ -38,19 +38,20 @@ from kdpar.samplers.kdpar.tree import Tree
 
 
 def find_outliers(pts_metric: np.ndarray, lum: np.ndarray, k: int, tau: float, floor: float,
-                  eps0: float, tree: Tree | None = None, row: np.ndarray | None = None
+                  eps0: float, tree: Tree | None = None, samples: np.ndarray | None = None
                   ) -> tuple[np.ndarray, np.ndarray]:
     """§6.1: boolean outlier mask and, per sample, its neighbours' indices ``(n, k)``.
 
     ``pts_metric`` and ``lum`` have a row per sample that counts. With ``tree`` (the
-    samples' own kd-tree) and ``row`` (``row[s]``: tree sample ``s``'s row, -1 for none),
-    the neighbours come from walking that tree (:func:`._neighbours.nearest_rows`);
-    without, from a ``cKDTree`` built over the rows. Both give the same neighbours in the
-    same order (tested). Which is faster depends on the tree: measured, the default path's
-    refine tree (leaves of up to 32 samples) is walked 1.3-4.9x faster than a cKDTree is
-    built and queried where few samples lead a group (three_balls, billiards at 128 x 128,
-    16 spp) and 8 % slower where 41 % do (soft_shadow); the paper path's final tree (one
-    sample a leaf, so many more levels) 2.5x slower, so that path builds the cKDTree."""
+    samples' own kd-tree; ``samples``: the tree's index of each row, by default row ``i``
+    is sample ``i``), the neighbours come from walking that tree
+    (:func:`._neighbours.nearest_rows`); without, from a ``cKDTree`` built over the rows.
+    Both give the same neighbours in the same order (tested). Which is faster depends on
+    the tree: measured, the default path's refine tree (leaves of up to 32 samples) is
+    walked 1.3-4.9x faster than a cKDTree is built and queried where few samples lead a
+    group (three_balls, billiards at 128 x 128, 16 spp) and 8 % slower where 41 % do
+    (soft_shadow); the paper path's final tree (one sample a leaf, so many more levels)
+    2.5x slower, so that path builds the cKDTree."""
     n = len(lum)
     out = np.zeros(n, bool)
     neighbours = np.zeros((n, k), np.int64)
@@ -61,12 +62,12 @@ def find_outliers(pts_metric: np.ndarray, lum: np.ndarray, k: int, tau: float, f
     cand = np.nonzero(lum > floor * eps0 * (k + 1) / k)[0]
     if len(cand) == 0:
         return out, neighbours
-    if tree is not None and row is not None:
+    if tree is not None:
         from kdpar.samplers.kdpar._neighbours import nearest_rows
 
+        rows = rows_of(np.arange(n) if samples is None else samples, tree.n_samples)
         nb = np.empty((len(cand), k + 1), np.int64)
-        found = nearest_rows(tree.a, np.asarray(row, np.int64),
-                             np.ascontiguousarray(pts_metric), cand, k + 1, nb)
+        found = nearest_rows(tree.a, rows, np.ascontiguousarray(pts_metric), cand, k + 1, nb)
         assert found == k + 1, "every row must lie in the tree"
     else:
         # imported here: scipy.spatial costs 0.15-0.27 s to import, and noise removal is
@@ -85,8 +86,8 @@ def find_outliers(pts_metric: np.ndarray, lum: np.ndarray, k: int, tau: float, f
 
 
 def rows_of(samples: np.ndarray, n: int) -> np.ndarray:
-    """``row[s]``: the position of tree sample ``s`` in ``samples`` (-1 if absent), for
-    :func:`find_outliers`."""
+    """``row[s]`` for the ``n`` samples of a tree: the position of sample ``s`` in
+    ``samples`` (-1 if absent), as :func:`._neighbours.nearest_rows` takes it."""
     row = np.full(n, -1, np.int64)
     row[samples] = np.arange(len(samples))
     return row

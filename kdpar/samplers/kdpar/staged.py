@@ -41,7 +41,7 @@ from kdpar.samplers.kdpar.camera import camera_of
 from kdpar.samplers.kdpar.evaluate import evaluate
 from kdpar.samplers.kdpar.layout import REAL, PixelStats, Sequences
 from kdpar.samplers.kdpar.params import KdparParams, kernel_params
-from kdpar.samplers.kdpar.reconstruct import find_outliers, rows_of
+from kdpar.samplers.kdpar.reconstruct import find_outliers
 from kdpar.samplers.kdpar.tree import Tree
 from kdpar.samplers.sobol import sobol_uint32
 from kdpar.samplers.window_max import window_max
@@ -440,7 +440,7 @@ def reconstruct_staged(config: Config, ref: Staged, base: int
     if config.sampler.noise_removal:            # §6.1 on the samples, in the metric
         p = config.sampler
         out, nb = find_outliers(pts * tree.scale, lum, p.outlier_k, p.outlier_tau,
-                                p.outlier_floor, p.eps0, tree, rows_of(real, n))
+                                p.outlier_floor, p.eps0, tree, real)
         removed = int(out.sum())
         if removed:
             orig = value
