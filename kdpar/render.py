@@ -89,7 +89,8 @@ class RenderJob:
             # (the CLI has usually started it already: a second start does nothing)
             from kdpar.executors import fork_server
 
-            fork_server.start()
+            fork_server.start(fork_server.sampler_spec(
+                config.sampler.type, getattr(config.sampler, "preset", None)))
         self.config = config
         self.prelude_here = 0     # prelude tasks run in this process (plan_stage)
         self.oracle: Oracle

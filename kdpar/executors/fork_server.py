@@ -22,22 +22,33 @@ PRELOAD = ["kdpar.executors.process", "kdpar.worker", "kdpar.warm", "kdpar.sampl
            "kdpar.samplers.sobol", "oracles.analytic", "oracles.functions",
            "kdpar.executors.server_setup"]
 _ENVIRONMENT_LOCK = threading.Lock()     # around a child's start (child_environment)
+WARM_ENV = "KDPAR_SERVER_WARM"           # the sampler the server warms (server_setup)
 
 
 @contextlib.contextmanager
-def child_environment() -> Iterator[None]:
-    """``NUMBA_NUM_THREADS=1`` in the environment a child is started with (one thread at a
-    time: the server's start and the pool's thread both start children)."""
+def child_environment(extra: dict[str, str] | None = None) -> Iterator[None]:
+    """``NUMBA_NUM_THREADS=1`` (and ``extra``) in the environment a child is started with
+    (one thread at a time: the server's start and the pool's thread both start children)."""
+    values = {"NUMBA_NUM_THREADS": "1", **(extra or {})}
     with _ENVIRONMENT_LOCK:
-        old = os.environ.get("NUMBA_NUM_THREADS")
-        os.environ["NUMBA_NUM_THREADS"] = "1"
+        old = {key: os.environ.get(key) for key in values}
+        os.environ.update(values)
         try:
             yield
         finally:
-            if old is None:
-                del os.environ["NUMBA_NUM_THREADS"]
-            else:
-                os.environ["NUMBA_NUM_THREADS"] = old
+            for key, value in old.items():
+                if value is None:
+                    del os.environ[key]
+                else:
+                    os.environ[key] = value
+
+
+def sampler_spec(kind: object, preset: object = None) -> str | None:
+    """What :func:`start` tells the server of a render's sampler: ``"TYPE"`` or
+    ``"TYPE:PRESET"``; None for a type that is not a plain name (nothing is warmed)."""
+    if not isinstance(kind, str) or not kind.isidentifier():
+        return None
+    return f"{kind}:{preset}" if isinstance(preset, str) and preset.isidentifier() else kind
 
 
 def context() -> mp.context.BaseContext:
@@ -47,14 +58,24 @@ def context() -> mp.context.BaseContext:
     return ctx
 
 
-def start() -> None:
+def start(sampler: str | None = None) -> threading.Thread:
     """Start the fork server from a thread now (its imports take about 0.7 s); a second
-    call, or the pool's first fork, finds it running (one server per process)."""
+    call, or the pool's first fork, finds it running (one server per process). Returns
+    the thread (joined: the server runs).
+
+    ``sampler`` (:func:`sampler_spec`): the
+    render's sampler, whose kernels the server then loads once for every worker it forks
+    (:func:`kdpar.warm.warm_builtin`, told through :data:`WARM_ENV` in the server's
+    environment only)."""
     from multiprocessing import forkserver
 
+    extra = {WARM_ENV: sampler} if sampler else None
+
     def run() -> None:
-        with child_environment(), contextlib.suppress(Exception):  # the pool meets it again
+        with child_environment(extra), contextlib.suppress(Exception):  # the pool meets it again
             forkserver.ensure_running()
 
     context()
-    threading.Thread(target=run, name="kdpar-fork-server", daemon=True).start()
+    thread = threading.Thread(target=run, name="kdpar-fork-server", daemon=True)
+    thread.start()
+    return thread
