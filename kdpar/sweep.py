@@ -270,9 +270,18 @@ def reset_peak_rss() -> None:
 
 
 def _warm_up(runs: Sequence[Run]) -> None:
-    """Render each distinct line once at 16 x 16, 2 spp, serially (untimed)."""
+    """Render each distinct line once at 16 x 16, 2 spp, serially (untimed). First start
+    the pool's fork server, when a run uses it, with every sampler of those runs for it to
+    load (:func:`kdpar.executors.fork_server.start`; a render would tell it its own only,
+    and the first render may be a Sobol reference): its start overlaps these renders."""
+    from kdpar.executors import fork_server
     from kdpar.render import render
 
+    specs = {fork_server.sampler_spec(r.config.sampler.type,
+                                      getattr(r.config.sampler, "preset", None))
+             for r in runs if r.config.executor.type == "process"}
+    if specs:
+        fork_server.start(",".join(sorted(s for s in specs if s)))
     seen: set[str] = set()
     for r in runs:
         cfg = r.config

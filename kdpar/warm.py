@@ -66,37 +66,36 @@ def warm_sampler(config: Config, sampler, oracle: Oracle) -> None:
 
 
 def warm_builtin(spec: str) -> None:
-    """Load the kernels of sampler ``spec`` (:func:`kdpar.executors.fork_server.sampler_spec`;
-    nothing when empty) by
-    :func:`warm_sampler` on a built-in render: the closed-form ``edge`` (2-D), 8 x 8, with
-    that sampler type and preset and every other parameter at its default. The fork server
-    does it once (:mod:`kdpar.executors.server_setup`), so every worker it forks starts
-    with them: a kdpar worker's warm-up on three_balls took 0.47-0.52 s of CPU, 0.10 s
-    after (most of the kernels were loaded again by each worker of each render, once per
-    render in a sweep). The kernels' argument types do not depend on the dimensions or the
-    scene: after this warm-up, those of three_balls (3-D), billiards, street and
-    blurred_shadow (7-D) found every kernel loaded. Parameters that take other code paths
-    (another ``counts``, ``noise_removal``) leave theirs to the worker's own warm-up, as
-    before. Failing quietly: the worker's warm-up loads what this did not."""
-    if not spec:
-        return
-    kind, _, preset = spec.partition(":")
-    try:
-        from kdpar import worker
-        from kdpar.config.load import validate_config
-
-        config = validate_config({
-            "oracle": {"type": "function", "name": "edge"},
-            "image": {"width": SIZE, "height": SIZE}, "samples": {"spp": SPP},
-            "sampler": {"type": kind, **({"preset": preset} if preset else {})},
-            "executor": {"type": "serial"}, "output": {"dir": "."}})
-        oracle = worker.build_oracle(config)
+    """Load the kernels of the samplers ``spec`` names (comma-separated items of
+    :func:`kdpar.executors.fork_server.sampler_spec`; nothing when empty) by
+    :func:`warm_sampler` on a built-in render each: the closed-form ``edge`` (2-D), 8 x 8,
+    with that sampler type and preset and every other parameter at its default. The fork
+    server does it once (:mod:`kdpar.executors.server_setup`), so every worker it forks
+    starts with them: a kdpar worker's warm-up on three_balls took 0.47-0.52 s of CPU,
+    0.10 s after (before, each worker of each render loaded them again: in a sweep, every
+    render). The kernels' argument types do not depend on the dimensions or the scene:
+    after this warm-up, those of three_balls (3-D), billiards, street and blurred_shadow
+    (7-D) found every kernel loaded. Parameters that take other code paths (another
+    ``counts``, ``noise_removal``) leave theirs to the worker's own warm-up, as before.
+    Failing quietly: the worker's warm-up loads what this did not."""
+    for item in filter(None, spec.split(",")):
+        kind, _, preset = item.partition(":")
         try:
-            warm_sampler(config, worker.build_sampler(config), oracle)
-        finally:
-            oracle.close()
-    except Exception:
-        pass
+            from kdpar import worker
+            from kdpar.config.load import validate_config
+
+            config = validate_config({
+                "oracle": {"type": "function", "name": "edge"},
+                "image": {"width": SIZE, "height": SIZE}, "samples": {"spp": SPP},
+                "sampler": {"type": kind, **({"preset": preset} if preset else {})},
+                "executor": {"type": "serial"}, "output": {"dir": "."}})
+            oracle = worker.build_oracle(config)
+            try:
+                warm_sampler(config, worker.build_sampler(config), oracle)
+            finally:
+                oracle.close()
+        except Exception:
+            pass
 
 
 def init_numba() -> None:

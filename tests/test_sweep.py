@@ -160,3 +160,24 @@ def test_pareto_and_equal_time_winner():
     eq_samples, eq_time = winners(pts, higher_better=False)
     assert eq_samples[0].startswith("| 1 | b |") and eq_samples[1].startswith("| 4 | b |")
     assert eq_time[0].startswith("| 1.5 | a |")  # b has not rendered anything by 1.5 s
+
+
+def test_a_sweep_tells_the_fork_server_every_pooled_sampler_before_rendering(cfg_path,
+                                                                            tmp_path,
+                                                                            monkeypatch):
+    """Runs on the process pool name their sampler types and presets to the fork server
+    (which loads their kernels once for every worker), once, before the first render;
+    serial runs name none."""
+    from kdpar import sweep
+    from kdpar.executors import fork_server
+
+    told = []
+    monkeypatch.setattr(fork_server, "start", lambda sampler=None: told.append(sampler))
+    monkeypatch.setattr(sweep, "_render_run", lambda *a: (_ for _ in ()).throw(
+        UserError("not rendered", None, None)))
+    run_sweep(cfg_path, ["sampler.type=sobol,kdpar", "executor.type=process"],
+              tmp_path / "a", cache=tmp_path / "c")
+    assert told == ["kdpar:default,sobol"]
+    told.clear()
+    run_sweep(cfg_path, ["sampler.type=sobol,kdpar"], tmp_path / "b", cache=tmp_path / "c")
+    assert told == []

@@ -63,7 +63,7 @@ def start(sampler: str | None = None) -> threading.Thread:
     call, or the pool's first fork, finds it running (one server per process). Returns
     the thread (joined: the server runs).
 
-    ``sampler`` (:func:`sampler_spec`): the
+    ``sampler`` (:func:`sampler_spec`, or several, comma-separated: a sweep's): the
     render's sampler, whose kernels the server then loads once for every worker it forks
     (:func:`kdpar.warm.warm_builtin`, told through :data:`WARM_ENV` in the server's
     environment only)."""
