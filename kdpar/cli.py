@@ -51,37 +51,31 @@ def _start_pool_early(config_path: str, sets: tuple[str, ...]) -> None:
     """Start the process pool's fork server now when the config will use the pool (its
     ``executor.type``, read from the raw YAML and the ``--set`` overrides; ``process`` is
     the default), so that its imports overlap loading and checking the config (about 0.5
-    s), and tell it the sampler's type and preset read the same way (it loads their
-    kernels for the workers: :func:`kdpar.warm.warm_builtin`). A guess only: a config that
-    fails to load later just leaves an idle server."""
+    s). A guess only: a config that fails to load later just leaves an idle server.
+
+    The server is told no sampler to warm (:func:`kdpar.warm.warm_builtin`): in a single
+    render the server is on the critical path, and its kernels' load there (0.4 s for
+    kdpar) delayed the first worker by as much as it saved it, while each worker loading
+    its own runs in parallel (docs/sampler_overhead.md, round 12). A sweep, or a process
+    that renders again, has it warm them."""
     import yaml
 
     try:
         with open(config_path, encoding="utf-8") as f:
-            raw = yaml.safe_load(f) or {}
-        kind = (raw.get("executor") or {}).get("type", "process")
-        sampler = dict(raw.get("sampler") or {})
+            raw = yaml.safe_load(f)
+        kind = ((raw or {}).get("executor") or {}).get("type", "process")
         for item in sets:
             key, _, value = item.partition("=")
-            key = key.strip()
-            if key == "executor.type":
+            if key.strip() == "executor.type":
                 kind = yaml.safe_load(value)
-            elif key == "executor":
+            elif key.strip() == "executor":
                 kind = (yaml.safe_load(value) or {}).get("type", "process")
-            elif key == "sampler":
-                sampler = dict(yaml.safe_load(value) or {})
-            elif key == "sampler.type":
-                new = yaml.safe_load(value)
-                if new != sampler.get("type"):      # the loader drops the old type's keys
-                    sampler = {"type": new}
-            elif key == "sampler.preset":
-                sampler["preset"] = yaml.safe_load(value)
     except Exception:   # the real load reports the problem
         return
     if kind == "process":
         from kdpar.executors import fork_server
 
-        fork_server.start(fork_server.sampler_spec(sampler.get("type"), sampler.get("preset")))
+        fork_server.start()
 
 
 def _load(config_path: str, sets: tuple[str, ...], seed: int | None = None):

@@ -86,7 +86,8 @@ class RenderJob:
         self.t_start = time.perf_counter()
         if config.executor.type == "process":
             # the pool's fork server imports kdpar while this process builds the oracle
-            # (the CLI has usually started it already: a second start does nothing)
+            # (the CLI has usually started it already, told no sampler to warm: a
+            # second start does nothing)
             from kdpar.executors import fork_server
 
             fork_server.start(fork_server.sampler_spec(

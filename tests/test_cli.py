@@ -335,7 +335,7 @@ def test_the_pool_is_started_early_only_for_a_config_that_uses_it(tmp_path, monk
     from kdpar.executors import fork_server
 
     started = []
-    monkeypatch.setattr(fork_server, "start", lambda sampler=None: started.append(sampler))
+    monkeypatch.setattr(fork_server, "start", lambda: started.append(1))
     cases = [("seed: 1\n", (), 1), ("executor: {type: serial}\n", (), 0),
              ("seed: 1\n", ("executor.type=serial",), 0),
              ("executor: {type: serial}\n", ("executor.type=process",), 1),
@@ -346,17 +346,5 @@ def test_the_pool_is_started_early_only_for_a_config_that_uses_it(tmp_path, monk
         started.clear()
         cli._start_pool_early(str(path), sets)
         assert len(started) == want, (text, sets)
-    # the server is told the sampler's type and preset, as the overrides leave them
-    path = tmp_path / "s.yaml"
-    path.write_text("sampler: {type: kdpar, preset: paper, stages: 4}\n")
-    for sets, want in [((), "kdpar:paper"), (("sampler.preset=default",), "kdpar:default"),
-                       (("sampler.type=sobol",), "sobol"),
-                       (("sampler.type=kdpar",), "kdpar:paper"),
-                       (("sampler={type: mdas}",), "mdas"),
-                       (("sampler.type=[1]",), None)]:
-        started.clear()
-        cli._start_pool_early(str(path), sets)
-        assert started == [want], sets
-    started.clear()
     cli._start_pool_early(str(tmp_path / "missing.yaml"), ())   # the real load reports it
     assert len(started) == 0
