@@ -23,6 +23,7 @@ PRELOAD = ["kdpar.executors.process", "kdpar.worker", "kdpar.warm", "kdpar.sampl
            "kdpar.executors.server_setup"]
 _ENVIRONMENT_LOCK = threading.Lock()     # around a child's start (child_environment)
 WARM_ENV = "KDPAR_SERVER_WARM"           # the sampler the server warms (server_setup)
+_starter: threading.Thread | None = None  # the first start()'s thread
 
 
 @contextlib.contextmanager
@@ -60,13 +61,15 @@ def context() -> mp.context.BaseContext:
 
 def start(sampler: str | None = None) -> threading.Thread:
     """Start the fork server from a thread now (its imports take about 0.7 s); a second
-    call, or the pool's first fork, finds it running (one server per process). Returns
-    the thread (joined: the server runs).
+    call returns the first one's thread, and the pool's first fork finds the server
+    running (one server per process, told what the first call said). Returns the thread
+    (joined: the server runs).
 
     ``sampler`` (:func:`sampler_spec`, or several, comma-separated: a sweep's): the
     render's sampler, whose kernels the server then loads once for every worker it forks
     (:func:`kdpar.warm.warm_builtin`, told through :data:`WARM_ENV` in the server's
     environment only)."""
+    global _starter
     from multiprocessing import forkserver
 
     extra = {WARM_ENV: sampler} if sampler else None
@@ -76,6 +79,8 @@ def start(sampler: str | None = None) -> threading.Thread:
             forkserver.ensure_running()
 
     context()
-    thread = threading.Thread(target=run, name="kdpar-fork-server", daemon=True)
-    thread.start()
-    return thread
+    with _ENVIRONMENT_LOCK:
+        if _starter is None:
+            _starter = threading.Thread(target=run, name="kdpar-fork-server", daemon=True)
+            _starter.start()
+        return _starter
