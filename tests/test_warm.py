@@ -82,3 +82,13 @@ def test_the_fork_server_loads_the_named_samplers_kernels(tmp_path, spec, loaded
                          timeout=300, check=True).stdout
     counts = json.loads(out.strip().splitlines()[-1])
     assert all(n >= 1 for n in counts) if loaded else counts == [0, 0, 0]
+
+
+def test_the_fork_servers_first_start_decides():
+    """One server per process, told what the first start() said: a later call (the CLI's
+    early start, then RenderJob's) returns the first one's thread, and starts nothing."""
+    from kdpar.executors import fork_server
+
+    first = fork_server.start()
+    assert fork_server.start("kdpar") is first
+    assert fork_server.start("sobol,kdpar:paper") is first
