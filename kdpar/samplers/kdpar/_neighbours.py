@@ -28,10 +28,8 @@ def nearest_rows(t, row, pm, leaders, k, out):
     a leader (``k`` unless fewer rows exist)."""
     d = pm.shape[1]
     scale = t.scale
-    depth = 0
-    for node in range(t.cnt[0].nodes):
-        depth = max(depth, t.depth[node])
-    stack = np.empty(depth + 2, np.int64)   # a descent pushes two and pops one a level
+    # a descent pushes two and pops one a level (the splits keep the tree's deepest level)
+    stack = np.empty(t.cnt[0].max_depth + 2, np.int64)
     dist = np.empty(k)
     idx = np.empty(k, np.int64)
     x = np.empty(d)
