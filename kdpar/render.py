@@ -90,8 +90,7 @@ class RenderJob:
             # second start does nothing)
             from kdpar.executors import fork_server
 
-            fork_server.start(fork_server.sampler_spec(
-                config.sampler.type, getattr(config.sampler, "preset", None)))
+            fork_server.start(fork_server.sampler_spec(config.sampler))
         self.config = config
         self.prelude_here = 0     # prelude tasks run in this process (plan_stage)
         self.oracle: Oracle

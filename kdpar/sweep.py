@@ -277,11 +277,10 @@ def _warm_up(runs: Sequence[Run]) -> None:
     from kdpar.executors import fork_server
     from kdpar.render import render
 
-    specs = {fork_server.sampler_spec(r.config.sampler.type,
-                                      getattr(r.config.sampler, "preset", None))
-             for r in runs if r.config.executor.type == "process"}
+    specs = {fork_server.sampler_spec(r.config.sampler) for r in runs
+             if r.config.executor.type == "process"}
     if specs:
-        fork_server.start(",".join(sorted(s for s in specs if s)))
+        fork_server.start(",".join(sorted(specs)))
     seen: set[str] = set()
     for r in runs:
         cfg = r.config

@@ -78,12 +78,12 @@ def warm_builtin(spec: str) -> None:
     (7-D) found every kernel loaded. Parameters that take other code paths (another
     ``counts``, ``noise_removal``) leave theirs to the worker's own warm-up, as before.
     Failing quietly: the worker's warm-up loads what this did not."""
+    from kdpar import worker
+    from kdpar.config.load import validate_config
+
     for item in filter(None, spec.split(",")):
         kind, _, preset = item.partition(":")
         try:
-            from kdpar import worker
-            from kdpar.config.load import validate_config
-
             config = validate_config({
                 "oracle": {"type": "function", "name": "edge"},
                 "image": {"width": SIZE, "height": SIZE}, "samples": {"spp": SPP},

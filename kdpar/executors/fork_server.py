@@ -44,12 +44,11 @@ def child_environment(extra: dict[str, str] | None = None) -> Iterator[None]:
                     os.environ[key] = value
 
 
-def sampler_spec(kind: object, preset: object = None) -> str | None:
-    """What :func:`start` tells the server of a render's sampler: ``"TYPE"`` or
-    ``"TYPE:PRESET"``; None for a type that is not a plain name (nothing is warmed)."""
-    if not isinstance(kind, str) or not kind.isidentifier():
-        return None
-    return f"{kind}:{preset}" if isinstance(preset, str) and preset.isidentifier() else kind
+def sampler_spec(sampler) -> str:
+    """What :func:`start` tells the server of a render's sampler (its config block):
+    ``"TYPE"``, or ``"TYPE:PRESET"`` for a sampler with presets."""
+    preset = getattr(sampler, "preset", None)
+    return f"{sampler.type}:{preset}" if preset else sampler.type
 
 
 def context() -> mp.context.BaseContext:
