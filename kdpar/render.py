@@ -1,7 +1,8 @@
 """The render pipeline: config -> oracle -> sampler plan -> executor.map -> film -> files.
 
-    open      RenderJob(config)                     oracle built (the scene parsed once),
-                                                    config hash from its referenced files
+    open      RenderJob(config)                     workers started, then the oracle built
+                                                    (the scene parsed once), config hash
+                                                    from its referenced files
     plan      sampler.plan(config, oracle)          (main process; kdpar's prepare stage)
     tasks     executor.map(worker.run_task, ...)    (anywhere; results in any order)
     combine   film.combine(...)                     (task-id order: bit-identical sums)
@@ -30,6 +31,7 @@ import numpy as np
 from kdpar import __version__, registry, sampleset, sanitize, worker
 from kdpar.checkpoint import Checkpoint
 from kdpar.config import Config, config_hash
+from kdpar.dims import ALL_DIMENSIONS
 from kdpar.errors import UserError
 from kdpar.estimate import check_fits
 from kdpar.executors.base import Executor
@@ -94,12 +96,21 @@ class RenderJob:
         self.config = config
         self.prelude_here = 0     # prelude tasks run in this process (plan_stage)
         self.oracle: Oracle
-        self.oracle, self.sampler = worker.worker_objects(config)
-        # the oracle's preferred batch size, when the config sets no sampler.batch_size
-        self.config = with_preferred_batch(config, self.oracle)
-        if self.config is not config:
-            worker.rekey(config, self.config)
-            self.oracle, self.sampler = worker.worker_objects(self.config)
+        # the workers start now and build their oracles while this process builds its own
+        # (docs/sampler_overhead.md, round 13); run() takes them over
+        self._executor: Executor | None = start_executor(
+            config, most_tasks(worker.build_sampler(config), config))
+        try:
+            self.oracle, self.sampler = worker.worker_objects(config)
+            # the oracle's preferred batch size, when the config sets no sampler.batch_size
+            self.config = with_preferred_batch(config, self.oracle)
+            if self.config is not config:
+                worker.rekey(config, self.config)
+                self._executor.rekey(config, self.config)
+                self.oracle, self.sampler = worker.worker_objects(self.config)
+        except BaseException:
+            self._close_executor()
+            raise
         config = self.config
         try:
             self.dimensions = tuple(self.oracle.dimensions)
@@ -116,7 +127,22 @@ class RenderJob:
         self.close()
 
     def close(self) -> None:
+        self._close_executor()
         worker.release(self.config)
+
+    def _close_executor(self) -> None:
+        """Close the workers started in ``__init__`` if ``run`` did not take them."""
+        executor, self._executor = self._executor, None
+        if executor is not None:
+            executor.close()
+
+    def _take_executor(self) -> Executor:
+        """The workers started in ``__init__`` (a second run starts its own)."""
+        executor, self._executor = self._executor, None
+        if executor is None:
+            executor = start_executor(self.config,
+                                      self.sampler.predict_tasks(self.config, self.dimensions))
+        return executor
 
     def run(self, *, progress: ProgressFn | None = None, reference: np.ndarray | None = None,
             reference_name: str | None = None, checkpoint: Path | None = None,
@@ -140,7 +166,7 @@ class RenderJob:
     def _run(self, config: Config, ckpt: Checkpoint | None, resume: bool,
              progress: ProgressFn | None, reference: np.ndarray | None,
              reference_name: str | None) -> RenderResult:
-        executor = start_executor(config, self.sampler.predict_tasks(config, self.dimensions))
+        executor = self._take_executor()
         try:
             plan, plan_times = plan_stage(self, ckpt, resume, executor, progress)
             if reference is None and isinstance(self.oracle, ExactOracle):
@@ -175,6 +201,14 @@ def start_executor(config: Config, tasks: int | None = None) -> Executor:
         executor.close()
         raise
     return executor
+
+
+def most_tasks(sampler, config: Config) -> int:
+    """The most tasks ``sampler`` predicts for ``config`` before its oracle says what
+    dimensions it has: the largest prediction over every dimension count (only kdpar's
+    depends on it, through eq. 1)."""
+    return max(sampler.predict_tasks(config, ALL_DIMENSIONS[:d])
+               for d in range(2, len(ALL_DIMENSIONS) + 1))
 
 
 def plan_stage(job: RenderJob, ckpt: Checkpoint | None, resume: bool,

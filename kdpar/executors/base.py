@@ -6,9 +6,13 @@ method every executor must write, the rest have working defaults:
 ===========================  ==============================================================
 member                       meaning
 ===========================  ==============================================================
-``start(config, tasks)``     start workers now (while the main process plans); ``tasks``
-                             is the sampler's prediction of the task count, so that no
-                             more workers than tasks are started. Default: nothing.
+``start(config, tasks)``     start workers now (while the main process builds its oracle
+                             and plans); ``tasks`` bounds the sampler's prediction of
+                             the task count, so that no more workers than tasks are
+                             started. Default: nothing.
+``rekey(old, new)``          the config became ``new`` after ``start(old)`` (the oracle's
+                             preferred batch size): workers may keep the oracle they
+                             built for ``old``. Default: nothing (they build another).
 ``map(fn, config, tasks)``   call ``fn(config, task)`` for every task, wherever it likes
                              (this process, a pool, a cluster), and yield the results as
                              they complete, in any order
@@ -66,6 +70,12 @@ class Executor(ABC):
 
     def start(self, config: Config, tasks: int | None = None) -> None:
         """Start workers for about ``tasks`` tasks of ``config`` (optional; default none)."""
+        return None
+
+    def rekey(self, old: Config, new: Config) -> None:
+        """The render's config became ``new`` after :meth:`start` was given ``old`` (the
+        oracle's preferred batch size: same oracle, other sampler parameters), so that
+        workers keep the oracle they built (optional; default: they build another)."""
         return None
 
     @abstractmethod

@@ -34,7 +34,9 @@ the same way. Both count against ``retries`` per task. Workers ignore SIGINT: on
 the parent stops them.
 
 Of the :class:`~kdpar.executors.base.Executor` interface the pool implements all:
-``start(config)`` spawns the workers and builds their oracles while the parent plans,
+``start(config)`` spawns the workers and builds their oracles while the parent builds
+its own and plans (``RenderJob`` starts it before its oracle), ``rekey(old, new)`` tells
+them the config the tasks will carry (the oracle's preferred batch size),
 ``on_progress(task_id, points_evaluated)`` is called a few times per second per running
 task, ``worker_peak_rss_mb`` and ``worker_cpu_s`` map a worker's pid to its peak RSS (MiB)
 and CPU seconds (both reported with each result: the workers are the fork server's
@@ -103,6 +105,11 @@ def _worker_main(conn) -> None:
             _leave()
         if msg[0] == "env":
             _adopt_environment(msg[1], msg[2])
+            continue
+        if msg[0] == "rekey":
+            from kdpar import worker
+
+            worker.rekey(msg[1], msg[2])
             continue
         if msg[0] == "warm":
             _warm(msg[1], msg[2])
@@ -222,8 +229,8 @@ class ProcessExecutor(Executor):
 
     def start(self, config: Config, tasks: int | None = None) -> None:
         """Start the workers (no more than the ``tasks`` predicted) and let them build their
-        oracle for ``config`` now (while the parent plans), so that imports and oracle
-        set-up overlap the plan stage."""
+        oracle for ``config`` now (while the parent builds its own and plans), so that their
+        set-up overlaps the parent's."""
         n = self.workers if tasks is None else max(1, min(self.workers, tasks))
         plugins = registry.exported()
 
@@ -235,6 +242,14 @@ class ProcessExecutor(Executor):
 
         self._starting = threading.Thread(target=spawn, name="kdpar-pool-start", daemon=True)
         self._starting.start()
+
+    def rekey(self, old: Config, new: Config) -> None:
+        """Tell every worker (once all are forked) to file the oracle it builds for
+        ``old`` under ``new``."""
+        self._started()
+        for w in self._pool:
+            with contextlib.suppress(OSError):
+                w.conn.send(("rekey", old, new))
 
     def _started(self) -> None:
         """Wait for :meth:`start`'s thread (the first fork waits for the fork server)."""

@@ -1,0 +1,72 @@
+"""A render's workers start before its oracle is built (kdpar.render.RenderJob), and a
+config changed after their start (the oracle's preferred batch size) is handed to them
+so that they keep the oracle they built (Executor.rekey)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from kdpar import render, worker
+from kdpar.executors.process import ProcessExecutor, ProcessParams
+from kdpar.samplers.base import Task
+from tests.helpers import function_config
+
+
+def _probe(config, task, wrap_oracle=None):
+    """In the worker, before the task builds anything: is an oracle filed under this
+    task's config, and how many does the process hold?"""
+    return worker._key(config) in worker._cache, len(worker._cache)
+
+
+def _configs():
+    a = function_config("edge", sampler="kdpar")
+    b = a.model_copy(update={"sampler": a.sampler.model_copy(update={"batch_size": 96})})
+    return a, b
+
+
+def _probe_after(rekey: bool):
+    a, b = _configs()
+    pool = ProcessExecutor(1)
+    try:
+        pool.start(a, 1)
+        if rekey:
+            pool.rekey(a, b)
+        return list(pool.map(_probe, b, [Task(id=0, samples=1)]))
+    finally:
+        pool.close()
+
+
+def test_a_rekeyed_worker_files_its_oracle_under_the_new_config():
+    assert _probe_after(rekey=True) == [(True, 1)]
+    assert _probe_after(rekey=False) == [(False, 1)]   # it would build another
+
+
+def test_the_workers_start_before_the_main_process_builds_its_oracle(monkeypatch, tmp_path):
+    events = []
+    start, objects = render.start_executor, worker.worker_objects
+
+    def starting(config, tasks=None):
+        events.append(("start", tasks))
+        return start(config, tasks)
+
+    def building(config):
+        events.append(("oracle", None))
+        return objects(config)
+
+    monkeypatch.setattr(render, "start_executor", starting)
+    monkeypatch.setattr(worker, "worker_objects", building)
+    serial = function_config("edge", 32, 32, 4, sampler="kdpar", out=tmp_path)
+    cfg = serial.model_copy(update={"executor": ProcessParams(workers=2)})
+    with render.RenderJob(cfg) as job:
+        image = job.run().image
+    assert events[0][0] == "start" and events[1][0] == "oracle"
+    assert [e for e, _ in events].count("start") == 1     # run() took the started one
+    np.testing.assert_array_equal(image, render.render(serial).image)   # bit for bit
+
+
+def test_the_early_prediction_bounds_every_dimension_count():
+    cfg = function_config("edge", 256, 256, 16, sampler="kdpar")
+    sampler = worker.build_sampler(cfg)
+    bound = render.most_tasks(sampler, cfg)
+    dims = ("x", "y", "t", "lens_u", "lens_v", "light_u", "light_v")
+    assert bound == max(sampler.predict_tasks(cfg, dims[:d]) for d in range(2, 8)) >= 1
