@@ -206,6 +206,9 @@ def test_dragon_broken_bvh_fails(tmp_path, monkeypatch):
         return np.arange(len(perm)), nodes
 
     monkeypatch.setattr(bvh, "build", unpermuted)
+    # a cache of its own: the records of the good build are cached (meshrecords), and
+    # the broken ones must not be cached where later renders would find them
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
     worker.close_all()  # the serial executor's process keeps the oracle of the last render
     res = check(cfg, tmp_path / "broken")
     assert not res.passed and res.value > 2 * res.bound, res.line()

@@ -13,7 +13,9 @@ The BVH of a mesh of at least ``CACHE_MIN_TRIANGLES`` triangles is cached on dis
 bytes, the build parameters and the builder's source code: a worker that renders the
 same mesh again loads it instead of building it (dragon_dof: see docs/tracer.md,
 "Start-up of a worker"). A cached BVH is the very arrays a build returns, so images do
-not depend on the cache.
+not depend on the cache. The records a mesh's BVH yields (:func:`mesh_records`) have a
+cache of their own, keyed without the triangles (:mod:`.meshrecords`): on a hit neither
+this cache nor the mesh is read.
 """
 
 from __future__ import annotations
@@ -105,15 +107,21 @@ def save_entry(path, arrays) -> None:
         logger.debug("BVH cache not written (%s): %s", path, exc)
 
 
-def build_scene_bvh(blocks: list[np.ndarray], mats: list[np.ndarray]):
-    """Concatenated triangle rows and BVH nodes of the meshes ``blocks`` (each (n, 3, 3)),
-    and each mesh's (root node, first triangle, triangle count)."""
+def mesh_records(tri: np.ndarray, material: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """TRIANGLE rows (in BVH order) and NODE records of one mesh's triangles ``(n, 3, 3)``
+    with per-triangle ``material``; node links index this mesh's own rows and nodes."""
+    perm, nodes = build(tri)
+    return triangle_rows(tri[perm], material[perm]), nodes
+
+
+def build_scene_bvh(meshes: list[tuple[np.ndarray, np.ndarray]]):
+    """Concatenated triangle rows and BVH nodes of the ``meshes`` (each its
+    :func:`mesh_records`; their node links are moved in place), and each mesh's (root
+    node, first triangle, triangle count)."""
     tris, all_nodes, spans = [], [], []
     n_tri = 0
     n_node = 0
-    for tri, mat in zip(blocks, mats, strict=True):
-        perm, nodes = build(tri)
-        rows = triangle_rows(tri[perm], mat[perm])
+    for rows, nodes in meshes:
         inner = nodes["count"] == 0
         nodes["first"] += np.where(inner, n_node, n_tri)
         tris.append(rows)

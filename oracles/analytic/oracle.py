@@ -62,6 +62,7 @@ from kdpar.errors import UserError
 from kdpar.oracle import CameraInfo, OracleResult
 from oracles.analytic import _kernels, layout
 from oracles.analytic.meshes import mesh_triangles, referenced_paths
+from oracles.analytic.meshrecords import cached_records
 from oracles.analytic.scene import FlatScene, flatten, read_scene
 
 
@@ -79,7 +80,9 @@ class AnalyticOracle:
         self.scene = read_scene(self.scene_path)
         self.flat: FlatScene = flatten(
             self.scene, self.scene_path, width, height,
-            lambda obj, i: mesh_triangles(obj, i, self.scene_path))
+            lambda obj, i, material: cached_records(
+                obj, material, self.scene_path,
+                lambda: mesh_triangles(obj, i, self.scene_path)[0]))
         self._dims = self.flat.dimensions
         self._columns = layout.columns_of(self._dims)
 

@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import difflib
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
@@ -410,7 +410,6 @@ class FlatScene:
     point_lights: np.ndarray
     area_lights: np.ndarray
     dimensions: tuple[str, ...]
-    files: list[Path] = field(default_factory=list)
 
 
 def camera_frame(cam: Camera) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -472,15 +471,16 @@ def _prim(row, kind: int, material: int, velocity, **fields) -> None:
 
 def flatten(scene: SceneModel, path: Path, width: int, height: int,
             mesh_loader) -> FlatScene:
-    """The record arrays of ``scene``; ``mesh_loader(obj, index)`` returns a mesh object's
-    world-space triangles (n, 3, 3) and the file that identifies it."""
+    """The record arrays of ``scene``; ``mesh_loader(obj, index, material)`` returns a
+    mesh object's records with material index ``material``
+    (:func:`oracles.analytic.bvh.mesh_records`)."""
     from oracles.analytic import bvh as bvh_mod
 
     names = list(scene.materials)
     mats = material_records([scene.materials[k] for k in names])
     mid = {k: i for i, k in enumerate(names)}
     prims = np.zeros(len(scene.objects), layout.PRIM)
-    mesh_rows, tri_blocks, tri_mats, files = [], [], [], []
+    mesh_rows, meshes = [], []
     for i, (o, row) in enumerate(zip(scene.objects, prims, strict=True)):
         m = mid[o.material]
         if isinstance(o, Sphere):
@@ -496,13 +496,10 @@ def flatten(scene: SceneModel, path: Path, width: int, height: int,
         elif isinstance(o, Box):
             _prim(row, layout.BOX, m, o.velocity, box_min=o.min, box_max=o.max)
         else:
-            tri, file = mesh_loader(o, i)
-            tri_blocks.append(tri)
-            tri_mats.append(np.full(len(tri), m, dtype=np.int64))
-            files.append(file)
+            meshes.append(mesh_loader(o, i, m))
             mesh_rows.append(i)
             _prim(row, layout.MESH, m, o.velocity)
-    tris, nodes, spans = bvh_mod.build_scene_bvh(tri_blocks, tri_mats)
+    tris, nodes, spans = bvh_mod.build_scene_bvh(meshes)
     for i, (root, first, count) in zip(mesh_rows, spans, strict=True):
         prims[i].root, prims[i].first_triangle, prims[i].triangle_count = root, first, count
     pls = [lt for lt in scene.lights if isinstance(lt, PointLight)]
@@ -519,4 +516,4 @@ def flatten(scene: SceneModel, path: Path, width: int, height: int,
     return FlatScene(
         camera=camera_record(scene, width, height), prims=prims, tris=tris, nodes=nodes,
         materials=mats, point_lights=point_lights, area_lights=area_lights,
-        dimensions=dimensions_of(scene), files=files)
+        dimensions=dimensions_of(scene))
