@@ -109,7 +109,7 @@ class RenderJob:
                 self._executor.rekey(config, self.config)
                 self.oracle, self.sampler = worker.worker_objects(self.config)
         except BaseException:
-            self._close_executor()
+            self._close_executor(abort=True)
             raise
         config = self.config
         try:
@@ -117,6 +117,7 @@ class RenderJob:
             check_fits(config, len(self.dimensions))     # refuse what cannot fit, up front
             self.config_hash = config_hash(config, self.oracle.referenced_files())
         except BaseException:
+            self._close_executor(abort=True)
             self.close()
             raise
 
@@ -130,11 +131,15 @@ class RenderJob:
         self._close_executor()
         worker.release(self.config)
 
-    def _close_executor(self) -> None:
-        """Close the workers started in ``__init__`` if ``run`` did not take them."""
+    def _close_executor(self, abort: bool = False) -> None:
+        """Close the workers started in ``__init__`` if ``run`` did not take them (with
+        ``abort``, without waiting for their start: the render failed)."""
         executor, self._executor = self._executor, None
         if executor is not None:
-            executor.close()
+            if abort:
+                executor.abort()
+            else:
+                executor.close()
 
     def _take_executor(self) -> Executor:
         """The workers started in ``__init__`` (a second run starts its own)."""

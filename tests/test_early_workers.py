@@ -70,3 +70,38 @@ def test_the_early_prediction_bounds_every_dimension_count():
     bound = render.most_tasks(sampler, cfg)
     dims = ("x", "y", "t", "lens_u", "lens_v", "light_u", "light_v")
     assert bound == max(sampler.predict_tasks(cfg, dims[:d]) for d in range(2, 8)) >= 1
+
+
+def test_abort_leaves_no_worker_behind():
+    a, _ = _configs()
+    pool = ProcessExecutor(2)
+    pool.start(a, 2)
+    starting = pool._starting
+    pool.abort()                 # returns at once; the start thread stops what it forked
+    starting.join(60)
+    assert not starting.is_alive()
+    assert pool._pool == []
+
+
+def test_a_render_whose_oracle_fails_stops_its_early_workers(tmp_path, monkeypatch):
+    started = []
+    start = render.start_executor
+
+    def recording(config, tasks=None):
+        started.append(start(config, tasks))
+        return started[-1]
+
+    monkeypatch.setattr(render, "start_executor", recording)
+    a, _ = _configs()
+    cfg = a.model_copy(update={"executor": ProcessParams(workers=2),
+                               "oracle": a.oracle.model_copy(update={"name": "no_such"})})
+    try:
+        render.RenderJob(cfg)
+    except Exception:
+        pass
+    else:
+        raise AssertionError("an unknown integrand built")
+    (pool,) = started
+    if pool._starting is not None:
+        pool._starting.join(60)
+    assert pool._pool == []

@@ -20,6 +20,9 @@ member                       meaning
                              one is still starting: then the render may run a prelude
                              task in this process meanwhile). Default: True.
 ``close()``                  release the workers. Default: nothing.
+``abort()``                  release them before any task ran, without waiting for
+                             their start (a render whose oracle would not build).
+                             Default: ``close()``.
 ``on_progress``              set by the render: ``on_progress(task_id, points)`` with the
                              points a running task has evaluated so far (an executor may
                              never call it; a finished task counts anyway)
@@ -77,6 +80,11 @@ class Executor(ABC):
         oracle's preferred batch size: same oracle, other sampler parameters), so that
         workers keep the oracle they built (optional; default: they build another)."""
         return None
+
+    def abort(self) -> None:
+        """Release workers without waiting for their start, before any task ran (default:
+        :meth:`close`)."""
+        self.close()
 
     @abstractmethod
     def map(self, fn: TaskFn, config: Config, tasks: Sequence[Task]) -> Iterator[TaskResult]:

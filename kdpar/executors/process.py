@@ -226,6 +226,9 @@ class ProcessExecutor(Executor):
         self._ctx = fork_server.context()
         self._starting: threading.Thread | None = None
         self._pool: list[_Worker] = []
+        self._start_lock = threading.Lock()
+        self._aborted = False     # abort(): the start thread stops what it forked
+        self._start_done = False
 
     def start(self, config: Config, tasks: int | None = None) -> None:
         """Start the workers (no more than the ``tasks`` predicted) and let them build their
@@ -235,10 +238,15 @@ class ProcessExecutor(Executor):
         plugins = registry.exported()
 
         def spawn() -> None:
-            while len(self._pool) < n:
+            while len(self._pool) < n and not self._aborted:
                 w = self._spawn()
                 with contextlib.suppress(OSError):
                     w.conn.send(("warm", config, plugins))
+            with self._start_lock:
+                self._start_done = True
+                aborted = self._aborted
+            if aborted:
+                self._shutdown(graceful=True)
 
         self._starting = threading.Thread(target=spawn, name="kdpar-pool-start", daemon=True)
         self._starting.start()
@@ -402,6 +410,19 @@ class ProcessExecutor(Executor):
     def close(self) -> None:
         self._started()
         self._shutdown(graceful=True)
+
+    def abort(self) -> None:
+        """Close without waiting for the workers' start (a render that failed before its
+        first task: an oracle that would not build): the start thread, which may be
+        waiting for the fork server, stops the workers it forked once it is done."""
+        if self._starting is None:
+            self.close()
+            return
+        with self._start_lock:
+            self._aborted = True
+            done = self._start_done
+        if done:
+            self.close()
 
 
 def _build(config: Config) -> ProcessExecutor:
