@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import copy
 
+import numpy as np
 import pytest
 import trimesh
 
@@ -34,17 +35,16 @@ def _flat(scene_path):
     return AnalyticOracle(scene_path, 16, 16, AnalyticParams()).flat
 
 
-def _no_build(*args):
-    raise AssertionError("built although cached")
-
-
 def test_a_cached_mesh_gives_the_built_records(tmp_path, cache, monkeypatch):
     scene = write(tmp_path, _knot_scene(tmp_path, translate=[0.1, 0.0, 0.0]))
     built = _flat(scene)
     assert sorted(p.name.split(".", 1)[1] for p in cache.iterdir()) == ["nodes.npy",
                                                                       "tris.npy"]
-    monkeypatch.setattr(bvh, "mesh_records", _no_build)
+    loads = []
+    load = meshrecords.load
+    monkeypatch.setattr(meshrecords, "load", lambda key: loads.append(load(key)) or loads[-1])
     hit = _flat(scene)
+    assert len(loads) == 1 and loads[0] is not None          # the entry, not a build
     for name in ("tris", "nodes", "prims"):
         a, b = getattr(built, name), getattr(hit, name)
         assert a.dtype == b.dtype and a.dtype.isalignedstruct == b.dtype.isalignedstruct
@@ -72,6 +72,38 @@ def test_the_key_follows_the_object_and_a_broken_entry_is_rebuilt(tmp_path, cach
     assert meshrecords.entry_key(obj, red + 1, scene) != key
     monkeypatch.setattr(meshrecords, "code_version", lambda: "other code")
     assert meshrecords.entry_key(obj, red, scene) != key
+    monkeypatch.undo()
+    monkeypatch.setattr(bvh, "triangle_rows", lambda tri, mat: None)   # a replaced function
+    assert meshrecords.entry_key(obj, red, scene) != key
+
+
+def test_a_pipe_or_a_gltf_is_never_cached(tmp_path, cache):
+    import os
+
+    from oracles.analytic.scene import Mesh
+
+    os.mkfifo(tmp_path / "pipe.ply")      # reading it would block
+    (tmp_path / "m.gltf").write_text("{}")
+    for name in ("pipe.ply", "m.gltf"):
+        obj = Mesh(type="mesh", file=name, material="red")
+        assert meshrecords.entry_key(obj, 0, tmp_path / "scene.yaml") is None
+
+
+def test_a_broken_node_array_is_not_loaded(tmp_path, cache):
+    scene = write(tmp_path, _knot_scene(tmp_path))
+    _flat(scene)
+    (nodes_file,) = cache.glob("*.nodes.npy")
+    key = nodes_file.name.split(".")[0]
+    rows, nodes = meshrecords.load(key)
+    inner = np.flatnonzero(nodes["count"] == 0)
+    bad = nodes.copy()
+    bad["first"][inner[-1]] = len(nodes) - 1      # a child past the end
+    np.save(nodes_file, bad)
+    assert meshrecords.load(key) is None
+    bad = nodes.copy()
+    bad["first"][inner[0]] = inner[0]             # a node its own child: a cycle
+    np.save(nodes_file, bad)
+    assert meshrecords.load(key) is None
 
 
 def test_a_mesh_file_enters_the_key_by_its_bytes(tmp_path, cache):

@@ -64,12 +64,13 @@ def test_the_workers_start_before_the_main_process_builds_its_oracle(monkeypatch
     np.testing.assert_array_equal(image, render.render(serial).image)   # bit for bit
 
 
-def test_the_early_prediction_bounds_every_dimension_count():
-    cfg = function_config("edge", 256, 256, 16, sampler="kdpar")
-    sampler = worker.build_sampler(cfg)
-    bound = render.most_tasks(sampler, cfg)
-    dims = ("x", "y", "t", "lens_u", "lens_v", "light_u", "light_v")
-    assert bound == max(sampler.predict_tasks(cfg, dims[:d]) for d in range(2, 8)) >= 1
+def test_the_early_prediction_bounds_the_one_the_oracle_allows():
+    # before the oracle says its dimensions, no fewer workers than the real prediction
+    for name in ("edge", "moving_edge", "soft_shadow", "blurred_shadow"):
+        cfg = function_config(name, 256, 256, 16, sampler="kdpar")
+        sampler = worker.build_sampler(cfg)
+        dims = tuple(worker.build_oracle(cfg).dimensions)
+        assert render.most_tasks(sampler, cfg) >= sampler.predict_tasks(cfg, dims) >= 1
 
 
 def test_abort_leaves_no_worker_behind():

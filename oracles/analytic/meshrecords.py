@@ -9,8 +9,10 @@ in BVH order and writing their records. A mesh of at least
 :data:`~oracles.analytic.bvh.CACHE_MIN_TRIANGLES` triangles therefore keeps its records
 under ``$XDG_CACHE_HOME/kdpar/mesh_records`` (:mod:`.diskcache`), keyed by what decides
 them without computing them: the mesh object's fields (file or generator, placement,
-material index), the bytes of its mesh file, the source files of the modules that compute
-them and the numpy (and, for a file, trimesh) version. A hit loads two ``.npy`` files
+material index), the bytes of its mesh file (a regular file only; not ``.gltf``, whose
+geometry may sit in other files), the source files of the modules that compute them, the
+code of the functions that do as they are at the call (a test that replaces one gets an
+entry of its own), and the numpy (and, for a file, trimesh) version. A hit loads two ``.npy`` files
 (about 20 ms) and views them with the exact record types, so the tracer's kernels see the
 same types and images do not depend on the cache (tests/test_analytic_meshrecords.py).
 A missing, broken or mismatched entry is recomputed (its errors, a bad mesh's, are raised
@@ -22,6 +24,7 @@ from __future__ import annotations
 import functools
 import hashlib
 import json
+import types
 from pathlib import Path
 
 import numpy as np
@@ -47,17 +50,50 @@ def code_version() -> str:
     return h.hexdigest()
 
 
+# mesh files whose geometry is all in the file itself (a .gltf may keep it in .bin files)
+SELF_CONTAINED = {".ply", ".stl", ".off", ".obj", ".glb"}
+
+
+def live_code() -> str:
+    """sha256 of the code of the functions that compute the records, as they are now."""
+    from oracles.analytic import _kernels, meshgen
+    from oracles.analytic import oracle as analytic_oracle
+
+    h = hashlib.sha256()
+    for fn in (bvh.mesh_records, bvh.build, bvh.triangle_rows, _kernels.build_bvh,
+               analytic_oracle.mesh_triangles, meshgen.cached_knot, meshgen.knot):
+        _add_code(h, getattr(fn, "py_func", fn).__code__)
+    return h.hexdigest()
+
+
+def _add_code(h, code: types.CodeType) -> None:
+    """Feed ``code`` to ``h``: its bytecode, names and constants, nested code too
+    (``marshal.dumps`` is not stable: its output follows reference counts)."""
+    h.update(code.co_code)
+    h.update(repr((code.co_names, code.co_varnames, code.co_freevars)).encode())
+    for const in code.co_consts:
+        if isinstance(const, types.CodeType):
+            _add_code(h, const)
+        else:
+            h.update(repr(const).encode())
+
+
 def entry_key(obj, material: int, scene_path: Path) -> str | None:
     """The cache key of mesh object ``obj`` (a scene's ``Mesh``) with material index
-    ``material``, or None when its file cannot be read (the build then reports why)."""
+    ``material``, or None when it is not to be cached (a file that is not a regular,
+    readable, self-contained mesh file: the build then reports what is wrong)."""
     inputs = {"object": obj.model_dump(mode="json"), "material": material,
-              "code": code_version(), "bvh": [bvh.LEAF_SIZE, bvh.N_BINS, bvh.MAX_DEPTH]}
+              "code": code_version(), "functions": live_code(),
+              "bvh": [bvh.LEAF_SIZE, bvh.N_BINS, bvh.MAX_DEPTH]}
     if obj.generator is None:
         from importlib.metadata import version
 
         try:
             path = (Path(scene_path).parent / obj.file).resolve()
-            inputs["file"] = hashlib.sha256(path.read_bytes()).hexdigest()
+            if not path.is_file() or path.suffix.lower() not in SELF_CONTAINED:
+                return None     # a pipe or a device is never read here
+            with open(path, "rb") as f:
+                inputs["file"] = hashlib.file_digest(f, "sha256").hexdigest()
             inputs["suffix"] = path.suffix.lower()
             inputs["trimesh"] = version("trimesh")
         except (OSError, RuntimeError, ValueError):
@@ -87,10 +123,14 @@ def load(key: str) -> tuple[np.ndarray, np.ndarray] | None:
         return None
     if rows is None or nodes is None or len(rows) == 0 or len(nodes) == 0:
         return None
-    leaf = nodes["count"] > 0
     first, count = nodes["first"], nodes["count"]
-    if ((first < 0).any() or (first[leaf] + count[leaf] > len(rows)).any()
-            or (first[~leaf] >= len(nodes)).any() or count.sum() != len(rows)):
+    leaf = count > 0
+    inner = ~leaf
+    # a leaf's triangles lie in the rows; an inner node's children (first, first + 1)
+    # follow it (so no cycle) and lie in the nodes; every row is in one leaf
+    if ((count < 0).any() or (first < 0).any() or (first[leaf] + count[leaf] > len(rows)).any()
+            or (first[inner] <= np.flatnonzero(inner)).any()
+            or (first[inner] + 1 >= len(nodes)).any() or count.sum() != len(rows)):
         return None
     return rows, nodes
 
@@ -109,7 +149,8 @@ def cached_records(obj, material: int, scene_path: Path, triangles
                    ) -> tuple[np.ndarray, np.ndarray]:
     """The (rows, nodes) of mesh object ``obj``: from the cache, or from
     ``triangles()`` (its world-space triangles (n, 3, 3)) through
-    :func:`~oracles.analytic.bvh.mesh_records`, then cached when the mesh is large."""
+    :func:`~oracles.analytic.bvh.mesh_records`, then cached when the mesh is large. New
+    arrays each call (the scene's flatten moves their node links in place)."""
     key = entry_key(obj, material, scene_path)
     found = load(key) if key is not None else None
     if found is not None:
