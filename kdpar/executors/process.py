@@ -238,15 +238,17 @@ class ProcessExecutor(Executor):
         plugins = registry.exported()
 
         def spawn() -> None:
-            while len(self._pool) < n and not self._aborted:
-                w = self._spawn()
-                with contextlib.suppress(OSError):
-                    w.conn.send(("warm", config, plugins))
-            with self._start_lock:
-                self._start_done = True
-                aborted = self._aborted
-            if aborted:
-                self._shutdown(graceful=True)
+            try:
+                while len(self._pool) < n and not self._aborted:
+                    w = self._spawn()
+                    with contextlib.suppress(OSError):
+                        w.conn.send(("warm", config, plugins))
+            finally:    # a fork that failed still leaves the forked ones to stop
+                with self._start_lock:
+                    self._start_done = True
+                    aborted = self._aborted
+                if aborted:
+                    self._shutdown(graceful=True)
 
         self._starting = threading.Thread(target=spawn, name="kdpar-pool-start", daemon=True)
         self._starting.start()

@@ -11,10 +11,11 @@ under ``$XDG_CACHE_HOME/kdpar/mesh_records`` (:mod:`.diskcache`), keyed by what 
 them without computing them: the mesh object's fields (file or generator, placement,
 material index), the bytes of its mesh file (a regular file only; not ``.gltf``, whose
 geometry may sit in other files), the source files of the modules that compute them, the
-code of the functions that do as they are at the call (a test that replaces one gets an
-entry of its own), and the numpy (and, for a file, trimesh) version. A hit loads two ``.npy`` files
-(about 20 ms) and views them with the exact record types, so the tracer's kernels see the
-same types and images do not depend on the cache (tests/test_analytic_meshrecords.py).
+code of the functions that do as it is at the call (a test that replaces one gets an
+entry of its own), and the numpy (and, for a file, trimesh) version. A hit loads two
+``.npy`` files (about 20 ms) and views them with the exact record types, so the tracer's
+kernels see the same types and images do not depend on the cache
+(tests/test_analytic_meshrecords.py).
 A missing, broken or mismatched entry is recomputed (its errors, a bad mesh's, are raised
 then) and rewritten.
 """
