@@ -206,8 +206,8 @@ def test_dragon_broken_bvh_fails(tmp_path, monkeypatch):
         return np.arange(len(perm)), nodes
 
     monkeypatch.setattr(bvh, "build", unpermuted)
-    # a cache of its own: the records of the good build are cached (meshrecords), and
-    # the broken ones must not be cached where later renders would find them
+    # a cache of its own: the broken records get a key of their own (meshrecords hashes
+    # the replaced function), and the 37 MB they would leave stay out of the user's cache
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
     worker.close_all()  # the serial executor's process keeps the oracle of the last render
     res = check(cfg, tmp_path / "broken")

@@ -56,7 +56,9 @@ SELF_CONTAINED = {".ply", ".stl", ".off", ".obj", ".glb"}
 
 
 def live_code() -> str:
-    """sha256 of the code of the functions that compute the records, as they are now."""
+    """sha256 of the code of the functions that compute the records, as they are now
+    (their code objects: :func:`.diskcache.code_digest`'s ``inspect.getsource`` took about
+    45-75 ms a process for the BVH and mesh caches, most of what a hit saves)."""
     from oracles.analytic import _kernels, meshgen
     from oracles.analytic import oracle as analytic_oracle
 
