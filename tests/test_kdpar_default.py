@@ -208,3 +208,31 @@ def test_counts_stay_powers_of_two_but_the_partial_doublings(root):
     below = 2 ** np.floor(np.log2(np.maximum(n, 1))).astype(np.int64)
     assert st["N_Delta"] >= 2 and n.sum() == 700 * 24 * 16
     assert st["partial_samples"] == int((n - below).sum()) > 0
+
+
+def test_funding_power_flattens_the_doublings():
+    """``funding_power`` < 1 ranks a pixel's doublings by error^power per sample: exact
+    N_T, counts still powers of two, a narrower spread of counts than relMSE's order
+    (power 1, the default, whose image it leaves alone), and on the smooth gaussian a
+    relMSE still below half of Sobol's."""
+    from tests.helpers import function_config
+
+    def run(**kw):
+        return render(function_config("gaussian", 48, 40, 16,
+                                      sampler={"type": "kdpar", **kw}))
+
+    default, one, flat = run(), run(funding_power=1.0), run(funding_power=0.5)
+    assert np.array_equal(default.image, one.image)
+    counts = []
+    for r in (one, flat):
+        n = r.aovs["spp"].astype(np.int64)
+        assert r.stats["samples"] == n.sum() == 48 * 40 * 16
+        assert np.all((n > 0) & ((n & (n - 1)) == 0))
+        counts.append(n)
+    # (measured: 682 / 546 pixels at the base count 4, at most 64 / 32 samples; log2
+    # spread 1.29 / 1.19)
+    assert (counts[1] == 4).sum() < 0.9 * (counts[0] == 4).sum()
+    assert counts[1].max() < counts[0].max()
+    assert np.std(np.log2(counts[1])) < 0.95 * np.std(np.log2(counts[0]))
+    sob = render(function_config("gaussian", 48, 40, 16, sampler="sobol"))
+    assert flat.stats["metrics"]["relmse"] < 0.5 * sob.stats["metrics"]["relmse"]

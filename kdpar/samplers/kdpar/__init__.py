@@ -37,6 +37,11 @@ parameter                 default       paper       path   meaning
                                                            net-half error (docs/power_of_two.md);
                                                            any: in proportion to the half-buffer
                                                            error
+``funding_power``         1.0                       D      power_of_two: doublings ranked by
+                                                           error^power per sample; 0.5 spreads
+                                                           samples more evenly (lower FLIP on 51
+                                                           of 68 rows, higher relMSE on 42;
+                                                           docs/quality.md)
 ``nonimage_extent``       4.0                       both   pixel units a non-image dimension spans
 ``rho``                   0.5                       P      eq. 4 rho (and eq. 4's border width)
 ``dart_tries``            8                         P      Poisson candidates, then the best one

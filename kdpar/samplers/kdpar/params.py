@@ -80,6 +80,10 @@ class KdparParams(PluginParams):
         default="power_of_two", description="power_of_two: a pixel's count stays a power "
         "of two of its sequence (stages of doublings, net-half errors); any: counts in "
         "proportion to the half-buffer error")
+    funding_power: float = Field(default=1.0, gt=0.0, le=1.0,
+                                 description="power_of_two: a pixel's doublings are ranked "
+                                 "by error^power per sample (1: relMSE's order; 0.5: mean "
+                                 "|error|'s, flatter)")
     rho: float = Field(default=0.5, gt=0.0, le=1.0, description="eq. 4 rho")
     nonimage_extent: float = Field(default=4.0, gt=0.0,
                                    description="pixel units a non-image dimension spans")

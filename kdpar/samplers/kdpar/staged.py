@@ -215,16 +215,18 @@ def _add_in_octaves(stats: PixelStats, pts: np.ndarray, rgb: np.ndarray, seq: np
 
 
 def _pow2_stage_counts(prio: np.ndarray, n: np.ndarray, left: int, s: int, stages: int,
-                       b: int, cap: int) -> tuple[np.ndarray, int]:
+                       b: int, cap: int, power: float = 1.0) -> tuple[np.ndarray, int]:
     """``counts: power_of_two``: a stage's darts per pixel, doublings (``pixel_adaptive``'s
     :func:`~kdpar.samplers.doublings.doubling_counts`) for an equal share of what is
     left over the stages left; the last stage spends all of it: doublings in order, then
-    those that fit, then pixels without an error, then partial doublings. Returns
-    (darts, of which partial)."""
+    those that fit, then pixels without an error, then partial doublings. ``prio`` is
+    error^power / n; a pixel's j-th doubling is predicted at 2^-(1 + power) j of it (an
+    error e falls to e / 2^j at n 2^j samples, and e^power with it; ``funding_power``).
+    Returns (darts, of which partial)."""
     last = s == stages - 1
     share = left if last else -(-left // (stages - s))
     share = min(left, -(-share // max(b, 1)) * max(b, 1))
-    extra = fitting_doublings(prio, n, share, share, cap)
+    extra = fitting_doublings(prio, n, share, share, cap, rate=power)
     partial = 0
     if last:
         for positive in (True, False):
@@ -232,8 +234,9 @@ def _pow2_stage_counts(prio: np.ndarray, n: np.ndarray, left: int, s: int, stage
             if rem <= 0:
                 break
             n2 = n + extra
-            extra = extra + doubling_counts(prio * (n / np.maximum(n2, 1)) ** 2, n2, rem, cap,
-                                            positive=positive, skip=True)
+            extra = extra + doubling_counts(prio * (n / np.maximum(n2, 1)) ** (1.0 + power),
+                                            n2, rem, cap, positive=positive, skip=True,
+                                            rate=power)
         rem = left - int(extra.sum())
         if rem > 0:
             more = partial_counts(prio, n + extra, rem, cap)
@@ -361,9 +364,10 @@ def refine_staged(config: Config, task: Task, oracle: Oracle) -> Staged:
             fund = dilated(err.reshape(y1 - y0, x1 - x0), n_now.reshape(y1 - y0, x1 - x0),
                            max(int(data["base"]), 1), FIRST_DILATION if s == 0 else 3,
                            halo).ravel()
-        if pow2:
-            n_pix, part = _pow2_stage_counts(fund / np.maximum(n_now, 1), n_now.copy(), left,
-                                             s, p.stages, int(data["base"]), cap_total)
+        if pow2:        # ranked by error^power per sample (power 1: relMSE's own order)
+            n_pix, part = _pow2_stage_counts(fund ** p.funding_power / np.maximum(n_now, 1),
+                                             n_now.copy(), left, s, p.stages,
+                                             int(data["base"]), cap_total, p.funding_power)
             budget = int(n_pix.sum())
             left -= budget
             partial_total += part
