@@ -88,6 +88,7 @@ def first_pass(config: Config, prelude: list[Task], results: dict[int, TaskResul
     (``pixel_adaptive``'s estimate and dilation, from the base layer's ``b`` points per
     pixel): ``pixels[l]`` are the pixels of subspace ``prelude[l]``'s base layer
     (:func:`base_pixels`; its prepare samples, then ``results``' prelude samples)."""
+    from kdpar.metrics import RELMSE_EPS
     from kdpar.samplers.kdpar._first_pass import first_pass_errors
     from kdpar.samplers.pixel_adaptive import PixelAdaptiveParams, funding_error
 
@@ -100,8 +101,7 @@ def first_pass(config: Config, prelude: list[Task], results: dict[int, TaskResul
         parts += [(lay, pix[:m], np.asarray(t.data["rgb"], np.float64).reshape(-1, 3),
                    np.asarray(t.data["prepare_seq"], np.int64)),
                   (lay, pix[m:], pay["rgb"], pay["seq"])]
-    n, err = first_pass_errors(parts, w * h, pa.splits, pa.weighting == "relmse",
-                               config.sampler.funding_eps)
+    n, err = first_pass_errors(parts, w * h, pa.splits, pa.weighting == "relmse", RELMSE_EPS)
     return n, err, funding_error(err, n, max(b, 1), w, pa, FIRST_DILATION)
 
 

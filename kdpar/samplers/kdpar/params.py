@@ -80,9 +80,6 @@ class KdparParams(PluginParams):
         default="power_of_two", description="power_of_two: a pixel's count stays a power "
         "of two of its sequence (stages of doublings, net-half errors); any: counts in "
         "proportion to the half-buffer error")
-    funding_eps: float = Field(default=0.01, gt=0.0,
-                               description="a pixel's funding error weights a channel's "
-                               "squared error by 1 / (I^2 + funding_eps) (0.01: relMSE's)")
     funding_power: float = Field(default=1.0, gt=0.0, le=1.0,
                                  description="power_of_two: a pixel's doublings are ranked "
                                  "by error^power per sample (1: relMSE's order; 0.5: mean "

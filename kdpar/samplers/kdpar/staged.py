@@ -29,6 +29,7 @@ import numpy as np
 from kdpar import sanitize, seeding
 from kdpar.config import Config
 from kdpar.dims import metric_scale
+from kdpar.metrics import RELMSE_EPS
 from kdpar.oracle import Oracle
 from kdpar.samplers.allocation import doubling_cap, proportional_counts
 from kdpar.samplers.base import Task
@@ -204,12 +205,12 @@ def _net_params():
 
 
 def _add_in_octaves(stats: PixelStats, pts: np.ndarray, rgb: np.ndarray, seq: np.ndarray,
-                    win: tuple, hist, pa, eps: float) -> None:
+                    win: tuple, hist, pa) -> None:
     """``counts: power_of_two``: add samples to the pixel stats octave by octave, each
     pixel's net-half error recorded at every power of two it passes (the same sums as one
     :func:`._staged.add_pixel_stats`, in another order; :func:`._staged.add_in_octaves`)."""
     S.add_in_octaves(stats, pts, rgb, np.asarray(seq, np.int64), win,
-                     pa.weighting == "relmse", eps, float(pa.history_rate),
+                     pa.weighting == "relmse", RELMSE_EPS, float(pa.history_rate),
                      hist.acc, hist.cnt)
 
 
@@ -312,7 +313,7 @@ def refine_staged(config: Config, task: Task, oracle: Oracle) -> Staged:
         b0 = max(int(data["base"]), 1)
         cap_total = doubling_cap(cap_total, b0, config.samples.spp)
         _add_in_octaves(stats, tree.a.pts[:n_base], tree.a.rgb[:n_base],
-                        tree.a.seq[:n_base], win, hist, pa, p.funding_eps)
+                        tree.a.seq[:n_base], win, hist, pa)
         left = sum(stage_budgets(int(data["budget"]), p.stages))   # = the budget
     else:
         S.add_pixel_stats(stats, tree.a.pts[:n_base], tree.a.rgb[:n_base],
@@ -349,7 +350,7 @@ def refine_staged(config: Config, task: Task, oracle: Oracle) -> Staged:
         if pow2:        # the net-half error of every level passed (pixel_adaptive's option)
             err = hist.error(_StatsView(stats), pa)
         else:
-            S.pixel_errors(stats, p.funding_eps, err)
+            S.pixel_errors(stats, RELMSE_EPS, err)
         if s == 0:
             first_err = max(float(err.mean()), 1e-300)
         if s == 0 and "funding" in data and not pow2:
@@ -396,8 +397,7 @@ def refine_staged(config: Config, task: Task, oracle: Oracle) -> Staged:
             idx = tree.add_samples(pts[k:k + BATCH], REAL, rgb, aux, hint=leaf[k:k + BATCH])
             tree.a.seq[idx] = pseq[k:k + BATCH]
             if pow2:
-                _add_in_octaves(stats, pts[k:k + BATCH], rgb, pseq[k:k + BATCH], win, hist, pa,
-                                p.funding_eps)
+                _add_in_octaves(stats, pts[k:k + BATCH], rgb, pseq[k:k + BATCH], win, hist, pa)
             else:
                 S.add_pixel_stats(stats, pts[k:k + BATCH], rgb, pseq[k:k + BATCH], win)
         evaluations += budget
