@@ -80,9 +80,6 @@ class KdparParams(PluginParams):
         default="power_of_two", description="power_of_two: a pixel's count stays a power "
         "of two of its sequence (stages of doublings, net-half errors); any: counts in "
         "proportion to the half-buffer error")
-    half_step_share: float = Field(default=0.0, ge=0.0, lt=1.0,
-                                   description="power_of_two: share of the budget kept for "
-                                   "the last stage's half-doublings (n -> 1.5 n) by priority")
     funding_power: float = Field(default=1.0, gt=0.0, le=1.0,
                                  description="power_of_two: a pixel's doublings are ranked "
                                  "by error^power per sample (1: relMSE's order; 0.5: mean "

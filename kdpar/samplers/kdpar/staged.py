@@ -215,8 +215,7 @@ def _add_in_octaves(stats: PixelStats, pts: np.ndarray, rgb: np.ndarray, seq: np
 
 
 def _pow2_stage_counts(prio: np.ndarray, n: np.ndarray, left: int, s: int, stages: int,
-                       b: int, cap: int, power: float = 1.0, reserve: int = 0
-                       ) -> tuple[np.ndarray, int]:
+                       b: int, cap: int, power: float = 1.0) -> tuple[np.ndarray, int]:
     """``counts: power_of_two``: a stage's darts per pixel, doublings (``pixel_adaptive``'s
     :func:`~kdpar.samplers.doublings.doubling_counts`) for an equal share of what is
     left over the stages left; the last stage spends all of it: doublings in order, then
@@ -225,16 +224,13 @@ def _pow2_stage_counts(prio: np.ndarray, n: np.ndarray, left: int, s: int, stage
     error e falls to e / 2^j at n 2^j samples, and e^power with it; ``funding_power``).
     Returns (darts, of which partial)."""
     last = s == stages - 1
-    full = left
-    left = max(left - reserve, 0)
     share = left if last else -(-left // (stages - s))
     share = min(left, -(-share // max(b, 1)) * max(b, 1))
     extra = fitting_doublings(prio, n, share, share, cap, rate=power)
     partial = 0
     if last:
-        left = full
         for positive in (True, False):
-            rem = left - reserve - int(extra.sum())
+            rem = left - int(extra.sum())
             if rem <= 0:
                 break
             n2 = n + extra
@@ -242,23 +238,9 @@ def _pow2_stage_counts(prio: np.ndarray, n: np.ndarray, left: int, s: int, stage
                                             n2, rem, cap, positive=positive, skip=True,
                                             rate=power)
         rem = left - int(extra.sum())
-        if rem > 0 and reserve > 0:
-            n2 = n + extra
-            pr = np.where(np.isfinite(prio), prio, 0.0) * (n / np.maximum(n2, 1)) ** (1 + power)
-            more = np.zeros(len(n), np.int64)
-            for i in np.argsort(-pr, kind="stable"):
-                if rem <= 0 or pr[i] <= 0:
-                    break
-                k = min(rem, int(n2[i]) // 2, cap - int(n2[i]))
-                if k > 0:
-                    more[i] = k
-                    rem -= k
-            partial += int(more.sum())
-            extra = extra + more
-        rem = left - int(extra.sum())
         if rem > 0:
             more = partial_counts(prio, n + extra, rem, cap)
-            partial += int(more.sum())
+            partial = int(more.sum())
             extra = extra + more
     return extra, partial
 
@@ -333,7 +315,6 @@ def refine_staged(config: Config, task: Task, oracle: Oracle) -> Staged:
         _add_in_octaves(stats, tree.a.pts[:n_base], tree.a.rgb[:n_base],
                         tree.a.seq[:n_base], win, hist, pa)
         left = sum(stage_budgets(int(data["budget"]), p.stages))   # = the budget
-        reserve = int(p.half_step_share * left)   # for the last stage's half-doublings
     else:
         S.add_pixel_stats(stats, tree.a.pts[:n_base], tree.a.rgb[:n_base],
                           tree.a.seq[:n_base], win)
@@ -386,8 +367,7 @@ def refine_staged(config: Config, task: Task, oracle: Oracle) -> Staged:
         if pow2:        # ranked by error^power per sample (power 1: relMSE's own order)
             n_pix, part = _pow2_stage_counts(fund ** p.funding_power / np.maximum(n_now, 1),
                                              n_now.copy(), left, s, p.stages,
-                                             int(data["base"]), cap_total, p.funding_power,
-                                             reserve)
+                                             int(data["base"]), cap_total, p.funding_power)
             budget = int(n_pix.sum())
             left -= budget
             partial_total += part
