@@ -213,8 +213,9 @@ def test_counts_stay_powers_of_two_but_the_partial_doublings(root):
 def test_funding_power_flattens_the_doublings():
     """``funding_power`` < 1 ranks a pixel's doublings by error^power per sample: exact
     N_T, counts still powers of two, a narrower spread of counts than relMSE's order
-    (power 1, the default, whose image it leaves alone), and on the smooth gaussian a
-    relMSE still below half of Sobol's."""
+    (power 1, the default: that the default's images did not change with the option is
+    benchmarks/bit_corpus.py's check), and on the smooth gaussian a relMSE still below
+    half of Sobol's."""
     from tests.helpers import function_config
 
     def run(**kw):
@@ -236,3 +237,21 @@ def test_funding_power_flattens_the_doublings():
     assert np.std(np.log2(counts[1])) < 0.95 * np.std(np.log2(counts[0]))
     sob = render(function_config("gaussian", 48, 40, 16, sampler="sobol"))
     assert flat.stats["metrics"]["relmse"] < 0.5 * sob.stats["metrics"]["relmse"]
+
+
+@pytest.mark.parametrize("ratio,power,want", [
+    (6.0, 1.0, (16, 4)), (6.0, 0.5, (8, 8)),       # the power decides the order ...
+    (12.0, 0.5, (16, 4))])                          # ... and its step 2^-(1 + p) a doubling
+def test_pow2_stage_counts_rank_by_error_to_the_power(ratio, power, want):
+    """Two pixels at 4 samples, errors ratio : 1, a stage share of 12: A's first doubling
+    (4 samples) goes first; then A's second (8, predicted at ratio^p x 2^-(1+p)) against
+    B's first (4, at 1). p = 1, ratio 6: 1.5 > 1, A doubles twice (16, 4); p = 0.5: 6^0.5
+    x 2^-1.5 = 0.87 < 1, B goes next and A's second no longer fits (8, 8); ratio 12 at p =
+    0.5: 1.22 > 1 (16, 4), where a step of 2^-2 (the power ignored) would give 0.87."""
+    from kdpar.samplers.kdpar.staged import _pow2_stage_counts
+
+    n = np.array([4, 4], np.int64)
+    fund = np.array([ratio, 1.0])
+    extra, partial = _pow2_stage_counts(fund ** power / n, n.copy(), 24, 0, 2, 4, 1024,
+                                        power)
+    assert tuple(int(k) for k in n + extra) == want and partial == 0

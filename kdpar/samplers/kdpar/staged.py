@@ -222,7 +222,9 @@ def _pow2_stage_counts(prio: np.ndarray, n: np.ndarray, left: int, s: int, stage
     those that fit, then pixels without an error, then partial doublings. ``prio`` is
     error^power / n; a pixel's j-th doubling is predicted at 2^-(1 + power) j of it (an
     error e falls to e / 2^j at n 2^j samples, and e^power with it; ``funding_power``).
-    Returns (darts, of which partial)."""
+    That 1 / n is Monte Carlo's rate, the prediction's since before the option; the
+    net-half error itself is extrapolated between levels at 4^-level
+    (``history_rate``). Returns (darts, of which partial)."""
     last = s == stages - 1
     share = left if last else -(-left // (stages - s))
     share = min(left, -(-share // max(b, 1)) * max(b, 1))
