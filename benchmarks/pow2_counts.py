@@ -104,6 +104,8 @@ def main(argv: list[str] | None = None) -> int:
                         summary.setdefault((m, o, "FLIP"), []).append(r)
             print(f"| {n} | {spp} | " + " | ".join(cells) + " | " + " | ".join(ratios)
                   + " |", flush=True)
+    if pool:
+        pool.shutdown()
     print()
     print("Geometric mean of the ratios over all rows [worst row]: " + "; ".join(
         f"{' / '.join(k)} {np.exp(np.mean(np.log(r))):.2f} [{max(r):.2f}]"
