@@ -24,11 +24,13 @@ def _configs():
     return a, b
 
 
-def _probe_after(rekey: bool):
+def _probe_after(rekey: bool, forked: bool = False):
     a, b = _configs()
     pool = ProcessExecutor(1)
     try:
         pool.start(a, 1)
+        if forked:        # the worker exists: rekey sends at once (else after its fork)
+            pool._started()
         if rekey:
             pool.rekey(a, b)
         return list(pool.map(_probe, b, [Task(id=0, samples=1)]))
@@ -38,6 +40,7 @@ def _probe_after(rekey: bool):
 
 def test_a_rekeyed_worker_files_its_oracle_under_the_new_config():
     assert _probe_after(rekey=True) == [(True, 1)]
+    assert _probe_after(rekey=True, forked=True) == [(True, 1)]
     assert _probe_after(rekey=False) == [(False, 1)]   # it would build another
 
 

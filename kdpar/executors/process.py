@@ -229,6 +229,7 @@ class ProcessExecutor(Executor):
         self._start_lock = threading.Lock()
         self._aborted = False     # abort(): the start thread stops what it forked
         self._start_done = False
+        self._rekeys: list[tuple[Config, Config]] = []    # rekey()s, for later forks too
 
     def start(self, config: Config, tasks: int | None = None) -> None:
         """Start the workers (no more than the ``tasks`` predicted) and let them build their
@@ -240,9 +241,13 @@ class ProcessExecutor(Executor):
         def spawn() -> None:
             try:
                 while len(self._pool) < n and not self._aborted:
-                    w = self._spawn()
-                    with contextlib.suppress(OSError):
-                        w.conn.send(("warm", config, plugins))
+                    w = _Worker(self._ctx)      # the first fork waits for the fork server
+                    with self._start_lock:      # warm, then every rekey so far, in order
+                        self._pool.append(w)
+                        with contextlib.suppress(OSError):
+                            w.conn.send(("warm", config, plugins))
+                            for old, new in self._rekeys:
+                                w.conn.send(("rekey", old, new))
             finally:    # a fork that failed still leaves the forked ones to stop
                 with self._start_lock:
                     self._start_done = True
@@ -254,12 +259,14 @@ class ProcessExecutor(Executor):
         self._starting.start()
 
     def rekey(self, old: Config, new: Config) -> None:
-        """Tell every worker (once all are forked) to file the oracle it builds for
-        ``old`` under ``new``."""
-        self._started()
-        for w in self._pool:
-            with contextlib.suppress(OSError):
-                w.conn.send(("rekey", old, new))
+        """Tell every worker to file the oracle it builds for ``old`` under ``new``: those
+        forked now at once, those the start thread forks later after their warm-up
+        message (without waiting for them: the first fork waits for the fork server)."""
+        with self._start_lock:
+            self._rekeys.append((old, new))
+            for w in self._pool:
+                with contextlib.suppress(OSError):
+                    w.conn.send(("rekey", old, new))
 
     def _started(self) -> None:
         """Wait for :meth:`start`'s thread (the first fork waits for the fork server)."""
