@@ -66,15 +66,16 @@ def test_the_key_follows_the_object_and_a_broken_entry_is_rebuilt(tmp_path, cach
     assert again.tris.tobytes() == built.tris.tobytes()
     parsed = read_scene(scene)
     obj, red = parsed.objects[-1], list(parsed.materials).index("red")
-    key = meshrecords.entry_key(obj, red, scene)
+    last = len(parsed.objects) - 1
+    key = meshrecords.entry_key(obj, last, red, scene)
     assert (cache / f"{key}.tris.npy").stat().st_size > 1000
     # and the key follows the material and the code
-    assert meshrecords.entry_key(obj, red + 1, scene) != key
+    assert meshrecords.entry_key(obj, last, red + 1, scene) != key
     monkeypatch.setattr(meshrecords, "code_version", lambda: "other code")
-    assert meshrecords.entry_key(obj, red, scene) != key
+    assert meshrecords.entry_key(obj, last, red, scene) != key
     monkeypatch.undo()
     monkeypatch.setattr(bvh, "triangle_rows", lambda tri, mat: None)   # a replaced function
-    assert meshrecords.entry_key(obj, red, scene) != key
+    assert meshrecords.entry_key(obj, last, red, scene) != key
 
 
 def test_a_pipe_or_a_gltf_is_never_cached(tmp_path, cache):
@@ -86,7 +87,7 @@ def test_a_pipe_or_a_gltf_is_never_cached(tmp_path, cache):
     (tmp_path / "m.gltf").write_text("{}")
     for name in ("pipe.ply", "m.gltf"):
         obj = Mesh(type="mesh", file=name, material="red")
-        assert meshrecords.entry_key(obj, 0, tmp_path / "scene.yaml") is None
+        assert meshrecords.entry_key(obj, 0, 0, tmp_path / "scene.yaml") is None
 
 
 def test_a_broken_node_array_is_not_loaded(tmp_path, cache):

@@ -30,9 +30,11 @@ from pathlib import Path
 
 import numpy as np
 
+from kdpar.errors import UserError
 from kdpar.log import logger
 from oracles.analytic import bvh, layout
 from oracles.analytic.diskcache import atomic_write, cache_dir
+from oracles.analytic.meshes import mesh_path
 
 # the modules whose code decides a mesh's records (placement, checks, BVH, record layout)
 _MODULES = ("oracles.analytic.meshes", "oracles.analytic.meshgen", "oracles.analytic.bvh",
@@ -81,10 +83,10 @@ def _add_code(h, code: types.CodeType) -> None:
             h.update(repr(const).encode())
 
 
-def entry_key(obj, material: int, scene_path: Path) -> str | None:
-    """The cache key of mesh object ``obj`` (a scene's ``Mesh``) with material index
-    ``material``, or None when it is not to be cached (a file that is not a regular,
-    readable, self-contained mesh file: the build then reports what is wrong)."""
+def entry_key(obj, index: int, material: int, scene_path: Path) -> str | None:
+    """The cache key of mesh object ``obj`` (the scene's ``objects[index]``) with material
+    index ``material``, or None when it is not to be cached (a file that is not a
+    regular, readable, self-contained mesh file: the build then reports what is wrong)."""
     inputs = {"object": obj.model_dump(mode="json"), "material": material,
               "code": code_version(), "functions": live_code(),
               "bvh": [bvh.LEAF_SIZE, bvh.N_BINS, bvh.MAX_DEPTH]}
@@ -92,14 +94,14 @@ def entry_key(obj, material: int, scene_path: Path) -> str | None:
         from importlib.metadata import version
 
         try:
-            path = (Path(scene_path).parent / obj.file).resolve()
-            if not path.is_file() or path.suffix.lower() not in SELF_CONTAINED:
-                return None     # a pipe or a device is never read here
+            path = mesh_path(obj, index, scene_path)    # a pipe or a device: UserError
+            if path.suffix.lower() not in SELF_CONTAINED:
+                return None
             with open(path, "rb") as f:
                 inputs["file"] = hashlib.file_digest(f, "sha256").hexdigest()
             inputs["suffix"] = path.suffix.lower()
             inputs["trimesh"] = version("trimesh")
-        except (OSError, RuntimeError, ValueError):
+        except (UserError, OSError, ValueError):
             return None
     text = json.dumps(inputs, sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()[:32]
@@ -148,13 +150,13 @@ def save(key: str, rows: np.ndarray, nodes: np.ndarray) -> None:
         logger.debug("mesh records not cached (%s): %s", tris_path, exc)
 
 
-def cached_records(obj, material: int, scene_path: Path, triangles
+def cached_records(obj, index: int, material: int, scene_path: Path, triangles
                    ) -> tuple[np.ndarray, np.ndarray]:
-    """The (rows, nodes) of mesh object ``obj``: from the cache, or from
+    """The (rows, nodes) of mesh object ``obj`` (``objects[index]``): from the cache, or from
     ``triangles()`` (its world-space triangles (n, 3, 3)) through
     :func:`~oracles.analytic.bvh.mesh_records`, then cached when the mesh is large. New
     arrays each call (the scene's flatten moves their node links in place)."""
-    key = entry_key(obj, material, scene_path)
+    key = entry_key(obj, index, material, scene_path)
     found = load(key) if key is not None else None
     if found is not None:
         return found

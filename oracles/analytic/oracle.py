@@ -81,7 +81,7 @@ class AnalyticOracle:
         self.flat: FlatScene = flatten(
             self.scene, self.scene_path, width, height,
             lambda obj, i, material: cached_records(
-                obj, material, self.scene_path,
+                obj, i, material, self.scene_path,
                 lambda: mesh_triangles(obj, i, self.scene_path)[0]))
         self._dims = self.flat.dimensions
         self._columns = layout.columns_of(self._dims)
